@@ -1,0 +1,14 @@
+"""jaxsharp: differentiable aeroelasticity and flight dynamics of very flexible aircraft.
+
+Importing jaxsharp enables JAX's 64-bit mode (``jax_enable_x64``): every model and solver works
+in float64. Frames, axes and units are documented once in :mod:`jaxsharp.conventions`.
+"""
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from . import conventions as conventions  # noqa: E402
+from . import rotation as rotation  # noqa: E402
+
+__version__ = "0.1.0"
