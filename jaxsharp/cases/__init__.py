@@ -1,0 +1,28 @@
+"""Built-in cases: functions returning validated models (DESIGN.md §8-9).
+
+``CASES`` maps the command-line names to ``(builder, one-line description)``; the builders are
+the API (``jaxsharp.cases.hale(rigid=True)``).
+"""
+
+from ._hale import HALE_RHO as HALE_RHO
+from ._hale import HALE_SPEED as HALE_SPEED
+from ._hale import hale as hale
+from ._wings import PATIL_RHO as PATIL_RHO
+from ._wings import clamped_wing as clamped_wing
+from ._wings import goland_wing as goland_wing
+from ._wings import patil_wing as patil_wing
+
+CASES = {
+    "hale": (hale, "the seed paper's flexible HALE test aircraft (32 m wing, tail, fin, 75.4 kg)"),
+    "hale-rigid": (lambda **kw: hale(rigid=True, **kw),
+                   "the same aircraft with all stiffness x 1e3"),
+    "patil-wing": (patil_wing, "Patil-Hodges-Cesnik HALE wing, clamped, 16 m semi-span, 20 km"),
+    "goland-wing": (goland_wing, "Goland wing, clamped, 6.096 m semi-span, rho 1.02 kg/m^3"),
+}
+
+
+def get_case(name: str, **kwargs):
+    """Build the built-in case ``name`` (ValueError listing the known names otherwise)."""
+    if name not in CASES:
+        raise ValueError(f"unknown case '{name}'; built-in cases: {', '.join(CASES)}.")
+    return CASES[name][0](**kwargs)

@@ -1,0 +1,23 @@
+"""Coupling of the beam and the UVLM: mapping, static aeroelasticity, trim, time marching."""
+
+from ._mapping import AttachedSurface as AttachedSurface
+from ._mapping import ControlChannel as ControlChannel
+from ._mapping import attach_surface as attach_surface
+from ._mapping import lattice_from_beam as lattice_from_beam
+from ._mapping import nodal_aero_loads as nodal_aero_loads
+from ._mapping import surface_vertices as surface_vertices
+from ._model import AeroelasticModel as AeroelasticModel
+from ._model import lattice as lattice
+from ._model import rigid_body_resultant as rigid_body_resultant
+from ._model import structural_loads as structural_loads
+from ._model import thrust_loads as thrust_loads
+from ._newton import NewtonSolution as NewtonSolution
+from ._newton import newton_solve as newton_solve
+from ._static import StaticAeroelasticSolution as StaticAeroelasticSolution
+from ._static import TrimSolution as TrimSolution
+from ._static import divergence_sweep as divergence_sweep
+from ._static import freestream_a as freestream_a
+from ._static import gravity_in_a as gravity_in_a
+from ._static import static_aeroelastic as static_aeroelastic
+from ._static import steady_loads as steady_loads
+from ._static import trim as trim

@@ -1,0 +1,101 @@
+"""Newton's method with the exact jax Jacobian and implicit differentiation of the root.
+
+Used by the coupled static aeroelastic solution and the trim: the residual is a pure function
+``residual(x, args) -> (n,)``; the Jacobian is ``jax.jacfwd`` of it (exact), the linear solves
+are lineax LU, and derivatives of the root with respect to every array leaf of ``args`` come from
+the implicit function theorem (``optimistix.internal.implicit_jvp``), never from unrolling the
+iterations. An optional ``project(x, args)`` maps iterates onto an equivalent representative
+(CRV rescaling) after every update.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import optimistix as optx
+from jaxtyping import Array, Bool, Float, Int
+
+
+class NewtonSolution(eqx.Module):
+    """Root ``x``, max-norm of the residual there, iterations used and convergence flag."""
+
+    x: Float[Array, " n"]
+    residual_norm: Float[Array, ""]
+    n_steps: Int[Array, ""]
+    converged: Bool[Array, ""]
+
+
+class _Config(eqx.Module):
+    residual: Callable = eqx.field(static=True)
+    project: Callable | None = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    max_step_norm: float | None = eqx.field(static=True)
+    n_load_steps: int = eqx.field(static=True)
+
+
+def _newton(x_start, args, lam, cfg):
+    def cond(c):
+        _, it, done, finite = c
+        return (~done) & finite & (it < cfg.max_steps)
+
+    def body(c):
+        x, it, _, _ = c
+        r = cfg.residual(x, args, lam)
+        jac = jax.jacfwd(cfg.residual)(x, args, lam)
+        dx = lx.linear_solve(lx.MatrixLinearOperator(jac), -r, lx.LU(), throw=False).value
+        if cfg.max_step_norm is not None:  # damping of huge first steps (divergent flutter etc.)
+            big = jnp.max(jnp.abs(dx))
+            dx = dx * jnp.minimum(1.0, cfg.max_step_norm / jnp.maximum(big, 1e-300))
+        x_new = x + dx
+        if cfg.project is not None:
+            x_new = cfg.project(x_new, args)
+        finite = jnp.all(jnp.isfinite(x_new))
+        small = jnp.max(jnp.abs(dx)) <= cfg.atol + cfg.rtol * jnp.max(jnp.abs(x_new))
+        return x_new, it + 1, small & finite, finite
+
+    init = (x_start, jnp.array(0), jnp.array(False), jnp.all(jnp.isfinite(x_start)))
+    x, it, done, finite = jax.lax.while_loop(cond, body, init)
+    return x, (it, done & finite)
+
+
+def _primal(inputs):
+    x0, args, cfg = inputs
+    lams = jnp.arange(1, cfg.n_load_steps + 1, dtype=x0.dtype) / cfg.n_load_steps
+    x, (its, oks) = jax.lax.scan(lambda x, lam: _newton(x, args, lam, cfg), x0, lams)
+    return x, (jnp.sum(its), jnp.all(oks))
+
+
+def _rewrite(x, aux, inputs):
+    del aux
+    _, args, cfg = inputs
+    return cfg.residual(x, args, jnp.asarray(1.0, x.dtype))
+
+
+def newton_solve(residual: Callable, x0, args, *, max_steps: int = 30, atol: float = 1e-8,
+                 rtol: float = 1e-10, project: Callable | None = None,
+                 max_step_norm: float | None = None, n_load_steps: int = 1) -> NewtonSolution:
+    """Solve ``residual(x, args, 1.0) = 0`` from ``x0``; differentiable in ``args`` (IFT).
+
+    ``residual(x, args, lam)`` takes a continuation factor ``lam`` (the load factor): Newton
+    converges at ``lam = k / n_load_steps`` for k = 1..n_load_steps in turn (``lax.scan``), each
+    from the previous root. ``residual`` and ``project`` must be global (hashable, static)
+    functions. Convergence when
+    the Newton step satisfies ``max|dx| <= atol + rtol max|x|``. The caller decides whether
+    non-convergence raises (see ``converged`` and ``residual_norm``).
+    """
+    if int(n_load_steps) < 1 or int(max_steps) < 1:
+        raise ValueError(f"newton_solve: n_load_steps ({n_load_steps}) and max_steps "
+                         f"({max_steps}) must be positive integers.")
+    cfg = _Config(residual, project, int(max_steps), float(atol), float(rtol), max_step_norm,
+                  int(n_load_steps))
+    x0 = jax.lax.stop_gradient(jnp.asarray(x0, jnp.float64))
+    x, (n_steps, converged) = optx.internal.implicit_jvp(_primal, _rewrite, (x0, args, cfg),
+                                                         frozenset(), lx.LU())
+    res = cfg.residual(jax.lax.stop_gradient(x), jax.lax.stop_gradient(args), 1.0)
+    return NewtonSolution(x, jnp.max(jnp.abs(res)), n_steps, converged)

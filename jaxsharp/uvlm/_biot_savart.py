@@ -1,0 +1,73 @@
+"""Biot-Savart law for straight vortex segments with a regularised (Vatistas n = 2) core.
+
+For a segment from ``a`` to ``b`` with circulation ``gamma`` and a target point ``p``
+(``r1 = p - a``, ``r2 = p - b``, ``r0 = b - a``, ``c = r1 x r2``), the singular law is
+
+    u = gamma / (4 pi) * c / |c|^2 * r0 . (r1/|r1| - r2/|r2|),
+
+and the distance to the segment's axis is ``h = |c| / |r0|``. The Vatistas n = 2 core multiplies
+the singular velocity by ``h^2 / sqrt(rc^4 + h^4)``, giving
+
+    u = gamma / (4 pi) * c * r0 . (r1/|r1| - r2/|r2|) / sqrt(rc^4 |r0|^4 + |c|^4),
+
+finite everywhere (zero on the axis) for ``rc > 0``. Zero-length segments and targets on a
+segment end give zero; both are guarded with the double-``where`` trick so values *and*
+gradients stay finite.
+"""
+
+import jax.numpy as jnp
+
+_TINY = 1e-30
+_INV_4PI = 1.0 / (4.0 * jnp.pi)
+
+
+def safe_norm(x, axis=-1, keepdims=False):
+    """Euclidean norm with a finite gradient at zero (double ``where``)."""
+    sq = jnp.sum(x * x, axis=axis, keepdims=keepdims)
+    ok = sq > _TINY
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, sq, 1.0)), 0.0)
+
+
+def _unit_and_norm(r):
+    sq = jnp.sum(r * r, axis=-1, keepdims=True)
+    ok = sq > _TINY
+    nrm = jnp.sqrt(jnp.where(ok, sq, 1.0))
+    return jnp.where(ok, r / nrm, 0.0)
+
+
+def segment_velocity_from_relative(r1, r2, e1, e2, r0, core_radius):
+    """Velocity per unit circulation from precomputed relative vectors (broadcasting).
+
+    Args:
+        r1, r2: ``(..., 3)`` target minus start / end point (m). e1, e2: their unit vectors
+            (zero where the target sits on the end point).
+        r0: ``(..., 3)`` segment vector ``b - a`` (m). core_radius: Vatistas core radius (m) > 0.
+    Returns: ``(..., 3)`` velocity (m/s per m^2/s of circulation).
+    """
+    c = jnp.cross(r1, r2)
+    c2 = jnp.sum(c * c, axis=-1)
+    l2 = jnp.sum(r0 * r0, axis=-1)
+    ok = l2 > _TINY
+    l2s = jnp.where(ok, l2, 1.0)
+    rc2 = core_radius * core_radius
+    den = jnp.sqrt(rc2 * rc2 * l2s * l2s + c2 * c2)
+    dot = jnp.sum(r0 * (e1 - e2), axis=-1)
+    scale = jnp.where(ok, _INV_4PI * dot / den, 0.0)
+    return c * scale[..., None]
+
+
+def segment_velocity(point, start, end, core_radius=1e-6):
+    """Velocity (m/s) induced at ``point`` by a unit-circulation segment ``start -> end``.
+
+    All arguments broadcast over leading axes: ``(..., 3)`` points and segment ends in the same
+    frame (m); the result is in that frame. Right-handed about ``end - start``.
+    """
+    r1 = point - start
+    r2 = point - end
+    return segment_velocity_from_relative(r1, r2, _unit_and_norm(r1), _unit_and_norm(r2),
+                                          end - start, core_radius)
+
+
+def unit_vectors(r):
+    """Unit vectors of ``(..., 3)`` with zero (and finite gradients) at zero length."""
+    return _unit_and_norm(r)

@@ -1,0 +1,93 @@
+"""Aerodynamic loads: per-segment Kutta-Joukowski plus the unsteady d(Gamma)/dt term.
+
+For every bound segment (the trailing-edge segment carries ``Gamma_wake[0] - Gamma[M-1]``, the
+net vorticity there, as in Simpson's and SHARPy's KJ method; with the wake panel length
+``U dt`` equal to the last bound panel's chord, the usual UVLM setting, this reproduces
+Theodorsen and Sears to about 1 % in magnitude up to k = 1 with M = 8, whereas omitting it
+overestimates the unsteady lift by O(chord/M)) ``F = rho * Gamma_seg * (V_local x dl)``, with ``V_local`` the air velocity
+relative to the lattice (free stream, body motion, gusts, minus the lattice's own motion) plus the
+velocity induced by all bound and wake vortices (mirror images included). The unsteady term
+``rho * dGamma/dt * area * normal`` is added per ring. Per-panel forces are lumped at the centre
+of each ring's leading segment: the leading segment's force, half of each side segment's force,
+the unsteady term and, for the last row, the trailing-edge segment's force.
+"""
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+
+class UVLMLoads(eqx.Module):
+    """Loads on the lattice (not on mirror images), all in A.
+
+    Attributes:
+        panel_force_a: per surface ``(M, N, 3)`` force (N) on each panel.
+        panel_point_a: per surface ``(M, N, 3)`` application points (m): centres of the rings'
+            leading segments.
+        force_a: (3,) total force (N). moment_a: (3,) total moment (N m) of the panel forces
+            about ``moment_point_a``. surface_force_a: (S, 3) force per surface (N).
+        lift, drag: (N) components of ``force_a`` normal to / along the reference relative wind
+            ``u_inf_a - v_a`` (lift in the plane of that wind and z_a).
+    """
+
+    panel_force_a: tuple
+    panel_point_a: tuple
+    force_a: Float[Array, "3"]
+    moment_a: Float[Array, "3"]
+    surface_force_a: Float[Array, "s 3"]
+    lift: Float[Array, ""]
+    drag: Float[Array, ""]
+
+
+def lift_drag_directions(u_ref_a):
+    """(lift, drag) unit vectors in A for a reference relative wind ``u_ref_a`` (3,).
+
+    Drag is along the wind; lift is normal to it in the plane spanned by the wind and z_a
+    (``(-sin alpha, 0, cos alpha)`` for ``U (cos alpha, 0, sin alpha)``).
+    """
+    d = u_ref_a / jnp.linalg.norm(u_ref_a)
+    ey = jnp.array([0.0, 1.0, 0.0])
+    lift = jnp.cross(d, ey)
+    lift = lift / jnp.linalg.norm(lift)
+    return lift, d
+
+
+def segment_geometry(ring_vertices_a):
+    """Midpoints and vectors of spanwise (M+1, N) and chordwise (M, N+1) ring segments."""
+    r = ring_vertices_a
+    return ((0.5 * (r[:, :-1] + r[:, 1:]), r[:, 1:] - r[:, :-1]),
+            (0.5 * (r[:-1] + r[1:]), r[1:] - r[:-1]))
+
+
+def surface_segment_strengths(circulation, wake_circulation_row0):
+    """Bound segment strengths; the TE segment nets the first wake row's circulation."""
+    g = circulation
+    g_ext = jnp.concatenate([g, wake_circulation_row0[None]], 0)  # (M+1, N)
+    zr = jnp.zeros((1, g.shape[1]), g.dtype)
+    span = g_ext - jnp.concatenate([zr, g], 0)
+    zc = jnp.zeros((g.shape[0], 1), g.dtype)
+    chord = jnp.concatenate([zc, g], 1) - jnp.concatenate([g, zc], 1)
+    return span, chord
+
+
+def panel_loads(rho, span_strength, chord_strength, span_seg, chord_seg, v_span, v_chord,
+                circulation_dot, area, normal_a):
+    """Per-panel forces (M, N, 3) and points (M, N, 3) from segment data (see module doc)."""
+    (mid_s, dl_s), (_, dl_c) = span_seg, chord_seg
+    f_span = rho * span_strength[..., None] * jnp.cross(v_span, dl_s)  # (M+1, N, 3)
+    f_chord = rho * chord_strength[..., None] * jnp.cross(v_chord, dl_c)  # (M, N+1, 3)
+    f = f_span[:-1] + 0.5 * (f_chord[:, :-1] + f_chord[:, 1:])
+    f = f + rho * (circulation_dot * area)[..., None] * normal_a
+    f = f.at[-1].add(f_span[-1])
+    return f, mid_s[:-1]
+
+
+def assemble_loads(panel_forces, panel_points, u_ref_a, moment_point_a):
+    """Totals, moment about ``moment_point_a`` and lift/drag from per-panel forces."""
+    surf = jnp.stack([jnp.sum(f, axis=(0, 1)) for f in panel_forces])
+    total = jnp.sum(surf, axis=0)
+    moment = sum(jnp.sum(jnp.cross(p - moment_point_a, f), axis=(0, 1))
+                 for f, p in zip(panel_forces, panel_points, strict=True))
+    e_lift, e_drag = lift_drag_directions(u_ref_a)
+    return UVLMLoads(tuple(panel_forces), tuple(panel_points), total, moment, surf,
+                     jnp.dot(total, e_lift), jnp.dot(total, e_drag))

@@ -1,0 +1,130 @@
+"""Steady vortex-lattice solution on a fixed wake whose rows carry the trailing-edge circulation,
+and steady rigid aerodynamics of a set of surfaces at an angle of attack."""
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._flow import FlowConditions
+from ._jit import jit_entry
+from ._lattice import panel_areas, validate_lattice, validate_velocities
+from ._loads import UVLMLoads, lift_drag_directions
+from ._system import (
+    bound_influence_matrix,
+    lattice_data,
+    loads_and_velocities,
+    noncirculatory_wash,
+    solve,
+    steady_wake_matrix,
+    unflatten,
+)
+from ._wake import straight_wake
+
+
+def steady_circulation(data, flow, t, wake_vertices_a, core_radius, chunk_size=256):
+    """Bound circulations (tuple of (M, N)) with every wake row at its strip's TE circulation."""
+    a = bound_influence_matrix(data, core_radius, chunk_size)
+    a = a + steady_wake_matrix(data, wake_vertices_a, core_radius, chunk_size)
+    return unflatten(data, solve(a, -noncirculatory_wash(data, flow, t)))
+
+
+def horseshoe_wake(lattice, direction_a, length):
+    """One-row wakes from each trailing edge along ``direction_a`` (3,) over ``length`` (m):
+    with the trailing-edge circulation on that row, equivalent to horseshoe vortices."""
+    from ._lattice import ring_geometry
+
+    d = jnp.asarray(direction_a, jnp.float64)
+    d = d / jnp.linalg.norm(d)
+    return tuple(straight_wake(ring_geometry(s).ring_vertices_a[-1], d, jnp.asarray(length), 1)
+                 for s in lattice)
+
+
+@jit_entry
+def steady_solve(lattice, flow: FlowConditions, rho, *, wake_vertices_a=None,
+                 lattice_velocity_a=None, wake_length=None, core_radius=1e-6,
+                 moment_point_a=None, t=0.0, chunk_size: int = 256):
+    """Steady circulation and loads on ``lattice`` in ``flow``.
+
+    Args:
+        wake_vertices_a: tuple of ``(M_wake+1, N+1, 3)`` fixed wake grids (m, A); default a
+            horseshoe wake along the free stream ``u_inf_a - v_a`` of length ``wake_length``
+            (default 1000 times the largest lattice extent).
+        lattice_velocity_a: steady vertex velocities (m/s), normally None.
+    Returns: ``(circulation tuple of (M, N), wake_circulation tuple of (M_wake, N),
+        wake_vertices_a, UVLMLoads)``.
+    """
+    lattice = validate_lattice(lattice)
+    vel = validate_velocities(lattice, lattice_velocity_a)
+    data = lattice_data(lattice, vel)
+    t = jnp.asarray(t, jnp.float64)
+    if wake_vertices_a is None:
+        if wake_length is None:
+            ext = jnp.max(jnp.stack([jnp.max(jnp.abs(s.vertices_a)) for s in lattice]))
+            wake_length = 1000.0 * jnp.maximum(ext, 1.0)
+        wake_vertices_a = horseshoe_wake(lattice, flow.u_inf_a - flow.v_a, wake_length)
+    wake_vertices_a = tuple(wake_vertices_a)
+    gam = steady_circulation(data, flow, t, wake_vertices_a, core_radius, chunk_size)
+    wgam = tuple(jnp.broadcast_to(g[-1], (w.shape[0] - 1, g.shape[1]))
+                 for g, w in zip(gam, wake_vertices_a, strict=True))
+    mp = jnp.zeros(3) if moment_point_a is None else jnp.asarray(moment_point_a, jnp.float64)
+    zeros = tuple(jnp.zeros_like(g) for g in gam)
+    loads, _ = loads_and_velocities(data, flow, t, jnp.asarray(rho, jnp.float64), gam, zeros,
+                                    wake_vertices_a, wgam, jnp.zeros((0, 3)), core_radius, mp,
+                                    chunk_size)
+    return gam, wgam, wake_vertices_a, loads
+
+
+class SteadyAeroResult(eqx.Module):
+    """Steady rigid aerodynamics (forces in A unless named lift/drag).
+
+    cl, cdi: lift and induced-drag coefficients on ``reference_area``; lift_n, drag_n (N);
+    force_a, moment_a (N, N m about ``moment_point_a``); surface_lift_n, surface_drag_n (S,);
+    reference_area (m^2); circulation: tuple of (M, N); loads: the :class:`UVLMLoads`.
+    """
+
+    cl: Float[Array, ""]
+    cdi: Float[Array, ""]
+    lift_n: Float[Array, ""]
+    drag_n: Float[Array, ""]
+    force_a: Float[Array, "3"]
+    moment_a: Float[Array, "3"]
+    surface_lift_n: Float[Array, " s"]
+    surface_drag_n: Float[Array, " s"]
+    reference_area: Float[Array, ""]
+    circulation: tuple
+    loads: UVLMLoads
+
+
+@jit_entry
+def steady_aero(surfaces, u_inf, alpha, rho, *, beta=0.0, reference_area=None,
+                moment_point_a=None, core_radius=1e-6, wake_length=None,
+                chunk_size: int = 256) -> SteadyAeroResult:
+    """Steady rigid aerodynamics at angle of attack ``alpha`` (rad) and sideslip ``beta`` (rad).
+
+    The free stream in A is ``u_inf * (cos alpha cos beta, sin beta, sin alpha cos beta)``
+    (m/s); wakes are horseshoes
+    along it. ``reference_area`` defaults to the planform area of the modelled surfaces (the
+    lattice itself, without mirror images: for a mirrored semi-wing the coefficients are those
+    of the whole wing). Lift is normal to the free stream in the x_a-z_a plane; drag along it.
+    """
+    lattice = validate_lattice(surfaces)
+    alpha = jnp.asarray(alpha, jnp.float64)
+    beta = jnp.asarray(beta, jnp.float64)
+    u_inf = jnp.asarray(u_inf, jnp.float64)
+    rho = jnp.asarray(rho, jnp.float64)
+    u_a = u_inf * jnp.stack([jnp.cos(alpha) * jnp.cos(beta), jnp.sin(beta),
+                             jnp.sin(alpha) * jnp.cos(beta)])
+    flow = FlowConditions(u_a)
+    gam, _, _, loads = steady_solve(lattice, flow, rho, wake_length=wake_length,
+                                    core_radius=core_radius, moment_point_a=moment_point_a,
+                                    chunk_size=chunk_size)
+    if reference_area is None:
+        reference_area = sum(jnp.sum(panel_areas(s.vertices_a)) for s in lattice)
+    s_ref = jnp.asarray(reference_area, jnp.float64)
+    q = 0.5 * rho * u_inf**2
+    e_l, e_d = lift_drag_directions(u_a)
+    return SteadyAeroResult(
+        cl=loads.lift / (q * s_ref), cdi=loads.drag / (q * s_ref), lift_n=loads.lift,
+        drag_n=loads.drag, force_a=loads.force_a, moment_a=loads.moment_a,
+        surface_lift_n=loads.surface_force_a @ e_l, surface_drag_n=loads.surface_force_a @ e_d,
+        reference_area=s_ref, circulation=gam, loads=loads)

@@ -1,0 +1,203 @@
+"""Unsteady vortex-lattice step (seed Eqs. 1-4) and a ``lax.scan`` driver for prescribed motion.
+
+Step n -> n+1 (time ``t + dt``), given the lattice at the new time:
+1. wake: new row 0 on the trailing edge of the new ring lattice, old rows moved by ``dt`` times
+   their convection velocity (stored at the end of the previous step; Euler or Adams-Bashforth 2),
+   oldest row dropped; circulations shift with row 0 = previous trailing-edge ring circulation;
+2. non-penetration solve for the bound circulation (LU);
+3. loads (Kutta-Joukowski per segment + ``rho dGamma/dt A n``);
+4. convection velocities of the wake vertices for the next step (air velocity; plus the induced
+   velocity for a free wake), evaluated in the same pass as the loads' local velocities.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._influence import lattice_velocity_induced
+from ._jit import jit_entry
+from ._lattice import validate_lattice, validate_velocities
+from ._steady import steady_circulation
+from ._system import (
+    bound_influence_matrix,
+    lattice_data,
+    loads_and_velocities,
+    noncirculatory_wash,
+    solve,
+    unflatten,
+    wake_wash,
+)
+from ._wake import FreeWake, FrozenWake, PrescribedWake, WakeConvection, shift_rows, straight_wake
+
+
+class UVLMState(eqx.Module):
+    """State of the UVLM, tuples over surfaces (all in A).
+
+    Attributes:
+        circulation: ``(M, N)`` bound ring circulations (m^2/s) at ``time``.
+        circulation_dot: ``(M, N)`` their rate over the last step (m^2/s^2).
+        wake_circulation: ``(M_wake, N)`` (m^2/s); row 0 is the newest.
+        wake_vertices_a: ``(M_wake+1, N+1, 3)`` (m); row 0 on the trailing edge.
+        wake_velocity_a: ``(M_wake+1, N+1, 3)`` convection velocity of each wake vertex (m/s)
+            evaluated at ``time`` (used by the next step).
+        wake_velocity_prev_a: the previous step's convection velocities, re-indexed to the
+            current rows (Adams-Bashforth 2).
+        time: s.
+    """
+
+    circulation: tuple
+    circulation_dot: tuple
+    wake_circulation: tuple
+    wake_vertices_a: tuple
+    wake_velocity_a: tuple
+    wake_velocity_prev_a: tuple
+    time: Float[Array, ""]
+
+
+def _convection_velocity(wake, data, flow, t, wake_vertices_a, u_total_extra, free_slices):
+    out = []
+    for idx, w in enumerate(wake_vertices_a):
+        if isinstance(wake, FreeWake):
+            a, b = free_slices[idx]
+            out.append(u_total_extra[a:b].reshape(w.shape))
+        elif isinstance(wake, FrozenWake):
+            out.append(jnp.zeros_like(w))
+        else:
+            out.append(flow(w, t))
+    return tuple(out)
+
+
+@jit_entry
+def init_state(lattice, flow, dt, m_wake: int, *, lattice_velocity_a=None, t0=0.0,
+               steady: bool = False, core_radius=1e-6, chunk_size: int = 256) -> UVLMState:
+    """Initial state: a straight wake of ``m_wake`` rows convected from the trailing edge with the
+    air velocity there, zero circulation (impulsive start) or, with ``steady=True``, the steady
+    solution on that same wake (an equilibrium of :func:`uvlm_step` in steady flow)."""
+    lattice = validate_lattice(lattice)
+    if m_wake < 1:
+        raise ValueError(f"m_wake (wake rows) must be >= 1; got {m_wake}.")
+    vel = validate_velocities(lattice, lattice_velocity_a)
+    data = lattice_data(lattice, vel)
+    t0 = jnp.asarray(t0, dtype=jnp.float64)
+    dt = jnp.asarray(dt, dtype=jnp.float64)
+    wakes = tuple(straight_wake(g.ring_vertices_a[-1], flow(g.ring_vertices_a[-1], t0), dt,
+                                m_wake) for g in data.geometry)
+    if steady:
+        gam = steady_circulation(data, flow, t0, wakes, core_radius, chunk_size)
+        wgam = tuple(jnp.broadcast_to(g[-1], (m_wake, g.shape[1])) for g in gam)
+    else:
+        gam = tuple(jnp.zeros(g.collocation_a.shape[:2]) for g in data.geometry)
+        wgam = tuple(jnp.zeros((m_wake, g.shape[1])) for g in gam)
+    wvel = tuple(flow(w, t0) for w in wakes)
+    return UVLMState(gam, tuple(jnp.zeros_like(g) for g in gam), wgam, wakes, wvel, wvel, t0)
+
+
+@jit_entry
+def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
+              wake: WakeConvection = PrescribedWake(), core_radius=1e-6, moment_point_a=None,
+              chunk_size: int = 256, throw: bool = True):
+    """One UVLM time step ``state(t) -> state(t + dt)`` and the loads at ``t + dt``.
+
+    Args:
+        lattice: tuple of :class:`Surface` at the new time (vertices in A, m).
+        lattice_velocity_a: tuple of ``(M+1, N+1, 3)`` vertex velocities relative to A (m/s;
+            structural motion, control rates) or None (rigid lattice).
+        flow: :class:`FlowConditions` (air velocity relative to A at any point and time).
+        state: :class:`UVLMState` at time t. dt: step (s). rho: air density (kg/m^3).
+        wake: :class:`PrescribedWake`, :class:`FreeWake` or :class:`FrozenWake`.
+        core_radius: Vatistas core radius (m) of every vortex segment.
+        moment_point_a: (3,) point for the moment (m, A); default the origin of A.
+        throw: raise (``eqx.error_if``) on a non-finite circulation; False leaves NaNs in the
+            output for vmapped sweeps.
+    Returns: ``(new_state, UVLMLoads)``.
+    """
+    lattice = validate_lattice(lattice)
+    vel = validate_velocities(lattice, lattice_velocity_a)
+    dt = jnp.asarray(dt, dtype=jnp.float64)
+    rho = jnp.asarray(rho, dtype=jnp.float64)
+    mp = jnp.zeros(3) if moment_point_a is None else jnp.asarray(moment_point_a, jnp.float64)
+    t1 = state.time + dt
+    data = lattice_data(lattice, vel)
+
+    # 1. shed, convect, truncate
+    new_wv, new_wg = [], []
+    for g, w, u, up, gam, wg in zip(data.geometry, state.wake_vertices_a, state.wake_velocity_a,
+                                    state.wake_velocity_prev_a, state.circulation,
+                                    state.wake_circulation, strict=True):
+        if isinstance(wake, FrozenWake):
+            new_wv.append(w)
+        else:
+            if isinstance(wake, FreeWake) and wake.order == 2:
+                incr = dt * (1.5 * u - 0.5 * up)
+                incr = incr.at[0].set(dt * u[0])
+            else:
+                incr = dt * u
+            new_wv.append(shift_rows(g.ring_vertices_a[-1], w + incr))
+        new_wg.append(shift_rows(gam[-1], wg))
+    new_wv, new_wg = tuple(new_wv), tuple(new_wg)
+
+    # 2. non-penetration
+    a = bound_influence_matrix(data, core_radius, chunk_size)
+    rhs = -(noncirculatory_wash(data, flow, t1)
+            + wake_wash(data, new_wv, new_wg, core_radius, chunk_size))
+    gam = unflatten(data, solve(a, rhs))
+    if throw:
+        gam = eqx.error_if(gam, ~jnp.all(jnp.isfinite(jnp.concatenate(
+            [g.reshape(-1) for g in gam]))), "uvlm_step: non-finite circulation (wake "
+            "diverged or singular lattice); try a larger core_radius or smaller dt.")
+    gdot = tuple((g1 - g0) / dt for g1, g0 in zip(gam, state.circulation, strict=True))
+
+    # 3-4. loads, and wake convection velocities for the next step
+    free = isinstance(wake, FreeWake)
+    extra = (jnp.concatenate([w.reshape(-1, 3) for w in new_wv]) if free
+             else jnp.zeros((0, 3)))
+    slices, k = [], 0
+    for w in new_wv:
+        nv = w.shape[0] * w.shape[1]
+        slices.append((k, k + nv))
+        k += nv
+    loads, u_extra = loads_and_velocities(data, flow, t1, rho, gam, gdot, new_wv, new_wg, extra,
+                                          core_radius, mp, chunk_size)
+    wvel = _convection_velocity(wake, data, flow, t1, new_wv, u_extra, slices)
+    wprev = tuple(jnp.concatenate([v[:1], u_old[:-1]], axis=0)
+                  for v, u_old in zip(wvel, state.wake_velocity_a, strict=True))
+    new_state = UVLMState(gam, gdot, new_wg, new_wv, wvel, wprev, t1)
+    return new_state, loads
+
+
+@jit_entry
+def simulate(inputs, state: UVLMState, dt, n_steps: int, rho, *,
+             wake: WakeConvection = PrescribedWake(), core_radius=1e-6, moment_point_a=None,
+             chunk_size: int = 256, throw: bool = True, checkpoint: bool = False):
+    """March :func:`uvlm_step` ``n_steps`` times with ``lax.scan`` (prescribed motion).
+
+    Args:
+        inputs: pure function ``t -> (lattice, lattice_velocity_a, flow)`` giving the lattice
+            (tuple of :class:`Surface`), its vertex velocities and the :class:`FlowConditions` at
+            time ``t`` (s).
+        checkpoint: wrap each step in ``eqx.filter_checkpoint`` (reverse-mode memory).
+    Returns: ``(final_state, loads)`` with every :class:`UVLMLoads` leaf stacked over steps.
+    """
+    dt = jnp.asarray(dt, dtype=jnp.float64)
+
+    def body(st, _):
+        lat, vel, flow = inputs(st.time + dt)
+        return uvlm_step(lat, vel, flow, st, dt, rho, wake=wake, core_radius=core_radius,
+                         moment_point_a=moment_point_a, chunk_size=chunk_size, throw=throw)
+
+    if checkpoint:
+        body = eqx.filter_checkpoint(body)
+    return jax.lax.scan(body, state, None, length=n_steps)
+
+
+def induced_velocity(points_a, lattice, state: UVLMState, *, core_radius=1e-6,
+                     chunk_size: int = 256):
+    """Velocity (m/s, A) induced at ``points_a`` (P, 3) by the bound and wake vortices of a state
+    on ``lattice`` (mirror images included), evaluated in blocks of ``chunk_size`` targets."""
+    lattice = validate_lattice(lattice)
+    data = lattice_data(lattice, validate_velocities(lattice, None))
+    grids = tuple(g.ring_vertices_a for g in data.geometry) + tuple(state.wake_vertices_a)
+    gams = tuple(state.circulation) + tuple(state.wake_circulation)
+    return lattice_velocity_induced(jnp.asarray(points_a), grids, gams, data.mirrors * 2,
+                                    core_radius, chunk_size)

@@ -1,0 +1,55 @@
+"""Fixed-size wake buffer: shedding, convection strategies and truncation (no dynamic shapes).
+
+A wake of one surface holds ``M_wake`` rows of rings: vertices ``(M_wake+1, N+1, 3)`` in A and
+circulations ``(M_wake, N)``. Row 0 is attached to the trailing edge of the ring lattice. Each
+step the rows shift by one (the oldest is dropped: truncation), the new row 0 takes the
+trailing-edge ring's circulation of the previous step (Kutta condition / Kelvin's theorem) and the
+old vertices move by ``dt`` times their convection velocity.
+"""
+
+import equinox as eqx
+import jax.numpy as jnp
+
+
+class WakeConvection(eqx.Module):
+    """Strategy for the wake geometry (subclasses below)."""
+
+
+class PrescribedWake(WakeConvection):
+    """Wake vertices convect with the non-circulatory air velocity (free stream, body motion, gust
+    field), without the vortex-induced part."""
+
+
+class FreeWake(WakeConvection):
+    """Force-free wake: air velocity plus the velocity induced by all bound and wake vortices.
+
+    ``order``: static; 1 = explicit Euler, 2 = second-order Adams-Bashforth (Euler on a row's
+    first step).
+    """
+
+    order: int = eqx.field(static=True, default=1)
+
+    def __check_init__(self):
+        if self.order not in (1, 2):
+            raise ValueError(f"FreeWake.order must be 1 (Euler) or 2 (Adams-Bashforth 2); got "
+                             f"{self.order}.")
+
+
+class FrozenWake(WakeConvection):
+    """Wake vertex positions held fixed (frozen aerodynamic geometry for linearisation); only the
+    circulations convect row by row."""
+
+
+def shift_rows(new_row0, rows):
+    """Prepend ``new_row0`` (shape of ``rows[0]``) and drop the oldest row of ``rows``."""
+    return jnp.concatenate([new_row0[None], rows[:-1]], axis=0)
+
+
+def straight_wake(trailing_edge_a, velocity_a, dt, m_wake):
+    """Wake vertices ``(m_wake+1, N+1, 3)``: the trailing edge plus k dt velocity, k = 0..m_wake.
+
+    ``velocity_a``: (N+1, 3) or (3,) convection velocity (m/s in A); ``dt`` (s).
+    """
+    k = jnp.arange(m_wake + 1, dtype=trailing_edge_a.dtype)
+    return trailing_edge_a[None] + (k * dt)[:, None, None] * jnp.broadcast_to(
+        velocity_a, trailing_edge_a.shape)[None]
