@@ -8,7 +8,11 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+from . import beam as beam  # noqa: E402
 from . import conventions as conventions  # noqa: E402
+from . import gust as gust  # noqa: E402
+from . import rigid as rigid  # noqa: E402
 from . import rotation as rotation  # noqa: E402
+from . import uvlm as uvlm  # noqa: E402
 
 __version__ = "0.1.0"

@@ -4,7 +4,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 from helpers import check_jvp_against_fd, check_transforms
 
 from jaxsharp import uvlm
@@ -48,24 +47,26 @@ def test_infinite_line_limit_and_core():
         assert abs(float(u[1])) < 1e-15 and abs(float(u[2])) < 1e-15
 
 
-@pytest.mark.parametrize("where", ["axis", "endpoint", "extension", "zero_length"])
-def test_singular_points_are_nan_free(where):
-    a, b = jnp.array([0.0, 0.0, 0.0]), jnp.array([1.0, 0.0, 0.0])
-    p = {"axis": jnp.array([0.5, 0.0, 0.0]), "endpoint": a,
-         "extension": jnp.array([2.0, 0.0, 0.0]), "zero_length": jnp.array([0.3, 0.2, 0.1])}[where]
-    if where == "zero_length":
-        b = a
+def test_singular_points_are_nan_free():
+    """On the axis, at an end point, on the extension and for a zero-length segment, values,
+    gradients (reverse) and Jacobians (forward) are finite (double-where guards)."""
+    o, e = jnp.zeros(3), jnp.array([1.0, 0.0, 0.0])
+    p = jnp.stack([jnp.array([0.5, 0.0, 0.0]), o, jnp.array([2.0, 0.0, 0.0]),
+                   jnp.array([0.3, 0.2, 0.1])])
+    a = jnp.stack([o, o, o, o])
+    b = jnp.stack([e, e, e, o])
 
     def f(p, a, b):
-        return jnp.sum(uvlm.segment_velocity(p, a, b, 1e-3) ** 2) + jnp.sum(
-            uvlm.segment_velocity(p, a, b, 1e-3))
+        u = uvlm.segment_velocity(p, a, b, 1e-3)
+        return jnp.sum(u**2) + jnp.sum(u)
 
-    val = f(p, a, b)
-    grads = jax.grad(f, argnums=(0, 1, 2))(p, a, b)
-    jac = jax.jacfwd(lambda p: uvlm.segment_velocity(p, a, b, 1e-3))(p)
-    assert np.isfinite(float(val))
+    val, grads = jax.jit(jax.vmap(jax.value_and_grad(f, argnums=(0, 1, 2))))(p, a, b)
+    jac = jax.jit(jax.vmap(jax.jacfwd(lambda p, a, b: uvlm.segment_velocity(p, a, b, 1e-3))))(
+        p, a, b)
+    assert np.all(np.isfinite(np.asarray(val)))
     assert all(np.all(np.isfinite(np.asarray(g))) for g in grads)
     assert np.all(np.isfinite(np.asarray(jac)))
+    np.testing.assert_allclose(val, 0.0, atol=1e-15)  # all four induce nothing there
 
 
 def test_kernel_transforms_and_fd():
@@ -155,7 +156,9 @@ def test_influence_matrices_ad_vs_fd():
     # tolerance: central differences with eps 1e-6 on O(1) geometry, truncation ~1e-10
     check_jvp_against_fd(a_cb, (s.vertices_a,), rtol=1e-6, atol=1e-8)
     check_jvp_against_fd(a_cw, (s.vertices_a, wake), rtol=1e-6, atol=1e-8)
-    # forward and reverse mode agree
-    j_f = jax.jit(jax.jacfwd(lambda v: a_cb(v).sum(0)))(s.vertices_a)
-    j_r = jax.jit(jax.jacrev(lambda v: a_cb(v).sum(0)))(s.vertices_a)
-    np.testing.assert_allclose(j_f, j_r, rtol=1e-10, atol=1e-12)
+    # reverse mode agrees with forward mode: <grad f, t> == jvp(f, t)
+    t = jax.random.normal(jax.random.PRNGKey(5), s.vertices_a.shape)
+    scal = jax.jit(lambda v: jnp.sum(jnp.sin(a_cb(v))))
+    g = jax.jit(jax.grad(scal))(s.vertices_a)
+    _, jv = jax.jvp(scal, (s.vertices_a,), (t,))
+    np.testing.assert_allclose(float(jnp.sum(g * t)), float(jv), rtol=1e-10)

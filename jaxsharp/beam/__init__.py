@@ -1,5 +1,27 @@
-"""Geometrically-exact composite beam: model, energies, static solve, modes (and dynamics)."""
+"""Geometrically-exact composite beam: model, energies, static solve, modes, dynamics.
 
+Model and loads (``_model``), energies and element-wise assembly (``_energy``), the nonlinear
+static solve (``_static``), natural modes (``_modes``) and the Newmark-beta dynamics of clamped
+and free-flying beams (``_dynamics``).
+"""
+
+from ._dynamics import DynamicsSolution as DynamicsSolution
+from ._dynamics import DynamicState as DynamicState
+from ._dynamics import Newmark as Newmark
+from ._dynamics import NewtonStats as NewtonStats
+from ._dynamics import damping_matrix as damping_matrix
+from ._dynamics import equations_of_motion as equations_of_motion
+from ._dynamics import initial_state as initial_state
+from ._dynamics import momentum_g as momentum_g
+from ._dynamics import newmark_residual as newmark_residual
+from ._dynamics import newmark_solve as newmark_solve
+from ._dynamics import newmark_step as newmark_step
+from ._dynamics import newmark_tangent as newmark_tangent
+from ._dynamics import rescale_rotations as rescale_rotations
+from ._dynamics import rigid_resultants as rigid_resultants
+from ._dynamics import simulate as simulate
+from ._dynamics import tangent_matrices as tangent_matrices
+from ._dynamics import total_energy as total_energy
 from ._energy import element_lengths as element_lengths
 from ._energy import element_strains as element_strains
 from ._energy import external_forces as external_forces
@@ -27,13 +49,13 @@ from ._model import section_stiffness as section_stiffness
 from ._model import straight_beam as straight_beam
 from ._model import to_free as to_free
 from ._model import zero_loads as zero_loads
-from ._static import STATIC_MAX_STEPS_REACHED as STATIC_MAX_STEPS_REACHED
-from ._static import STATIC_NONFINITE as STATIC_NONFINITE
-from ._static import STATIC_SUCCESS as STATIC_SUCCESS
-from ._static import StaticSolution as StaticSolution
-from ._static import solve_static as solve_static
 from ._modes import MODE_KINDS as MODE_KINDS
 from ._modes import Modes as Modes
 from ._modes import mode_energy_fractions as mode_energy_fractions
 from ._modes import mode_labels as mode_labels
 from ._modes import natural_modes as natural_modes
+from ._static import STATIC_MAX_STEPS_REACHED as STATIC_MAX_STEPS_REACHED
+from ._static import STATIC_NONFINITE as STATIC_NONFINITE
+from ._static import STATIC_SUCCESS as STATIC_SUCCESS
+from ._static import StaticSolution as StaticSolution
+from ._static import solve_static as solve_static

@@ -60,7 +60,13 @@ from jaxtyping import Array, ArrayLike, Float, Int
 
 from ..rigid import position_g_step, quat_ga_step
 from ..rotation import crv_rescale, crv_tangent_inv, crv_to_dcm, quat_to_dcm
-from ._energy import external_forces, internal_forces, kinetic_energy, strain_energy
+from ._energy import (
+    external_forces,
+    internal_forces,
+    kinetic_energy,
+    potential_energy_gravity,
+    strain_energy,
+)
 from ._model import BeamLoads, BeamModel, reference_state
 
 __all__ = [
@@ -119,7 +125,7 @@ class Newmark(eqx.Module):
 
     def __init__(self, numerical_damping: ArrayLike = 0.0, stiffness_damping: ArrayLike = 0.0, *,
                  free_flying: bool = False, reference_node: int = 0, max_newton_steps: int = 20,
-                 tolerance: float = 1e-10, throw: bool = True, full_newton: bool = True):
+                 tolerance: float = 1e-9, throw: bool = True, full_newton: bool = True):
         self.numerical_damping = jnp.asarray(numerical_damping, jnp.float64)
         self.stiffness_damping = jnp.asarray(stiffness_damping, jnp.float64)
         self.free_flying = bool(free_flying)
@@ -795,41 +801,19 @@ def simulate(model: BeamModel, state0: DynamicState,
 
 
 def total_energy(model: BeamModel, state: DynamicState, gravity_g=None) -> Float[Array, ""]:
-    """Kinetic plus strain energy (J); with ``gravity_g`` (3,) also the gravitational potential
-    ``-sum m g_g . x_g`` of all masses (positions in G), up to a constant."""
+    """Kinetic plus strain energy (J); with ``gravity_g`` (3,) m/s^2 also the gravitational
+    potential ``-g_g . sum m x_g`` of all masses (positions in G), zero at the origin of G."""
     t = kinetic_energy(model, state.q, state.q_dot, state.v_a, state.w_a)
     u = strain_energy(model, state.q)
     if gravity_g is None:
         return t + u
-    from ._model import zero_loads
-
-    # potential of a uniform field: minus the virtual work of gravity along the rigid motion
-    # of the whole structure plus that of the deformation; equals -g_g . (sum m x_g).
-    loads = eqx.tree_at(lambda l: l.gravity_a, zero_loads(model),
-                        quat_to_dcm(state.quat_ga).T @ _as_float(gravity_g))
-    m_total, first_moment_a = _mass_moments(model, state.q, loads)
+    g_g = _as_float(gravity_g)
     c_ga = quat_to_dcm(state.quat_ga)
-    return t + u - _as_float(gravity_g) @ (m_total * state.position_g + c_ga @ first_moment_a)
-
-
-def _mass_moments(model, q, loads_unit):
-    """Total mass (kg) and first moment of mass in A (kg m) from the virtual work of gravity:
-    ``F = M g_a``, ``M_moment = S x g_a`` with ``S = sum m r_a``."""
-    g = loads_unit.gravity_a
-    gn = jnp.sqrt(jnp.dot(g, g))
-    res = rigid_resultants(model, q, external_forces(model, loads_unit, q))
-    m_total = jnp.dot(res[:3], g) / gn**2
-    # moment = S x g; S = (g x moment)/|g|^2 + (S.g) g/|g|^2 -> use three gravity directions
-    eye = jnp.eye(3)
-
-    def moment_for(e):
-        lu = eqx.tree_at(lambda l: l.gravity_a, loads_unit, e)
-        return rigid_resultants(model, q, external_forces(model, lu, q))[3:]
-
-    ms = jax.vmap(moment_for)(eye)  # ms[k] = S x e_k
-    # S x e_k = -(e_k x S): column form; S_j from components: (S x e_1)_2 = S_3, (S x e_2)_0 = S_3..
-    s_vec = jnp.stack([ms[1, 2], ms[2, 0], ms[0, 1]])
-    return m_total, s_vec
+    # total mass from T of a unit translation; -g_a . sum m r_a from the beam's own potential
+    z = jnp.zeros_like(state.q)
+    m_total = 2.0 * kinetic_energy(model, state.q, z, jnp.array([1.0, 0.0, 0.0]), jnp.zeros(3))
+    v_grav = potential_energy_gravity(model, state.q, c_ga.T @ g_g)
+    return t + u + v_grav - m_total * (g_g @ state.position_g)
 
 
 def momentum_g(model: BeamModel, state: DynamicState) -> Float[Array, "6"]:

@@ -199,7 +199,9 @@ def _scatter_matrices(n_dof, dof_index, blocks):
     """Sum blocks (m, d, d) into a dense (n_dof, n_dof) matrix at DOFs dof_index (m, d)."""
     rows = np.broadcast_to(dof_index[:, :, None], blocks.shape)
     cols = np.broadcast_to(dof_index[:, None, :], blocks.shape)
-    return jnp.zeros((n_dof, n_dof), blocks.dtype).at[rows, cols].add(blocks)
+    flat = (rows * n_dof + cols).reshape(-1)  # a 1-D scatter is faster than a 2-D one on CPU
+    out = jnp.zeros((n_dof * n_dof,), blocks.dtype).at[flat].add(blocks.reshape(-1))
+    return out.reshape(n_dof, n_dof)
 
 
 def _element_data(model):
@@ -314,15 +316,24 @@ def _value_and_jacobian(fn):
     return g
 
 
-def _residual_and_tangent(model: BeamModel, loads: BeamLoads, q: Float[Array, "n 6"]):
-    """(residual (n, 6), tangent (6n, 6n)), both element-/node-wise assembled in one pass."""
-    n_dof = 6 * model.n_nodes
+def _load_data(model: BeamModel, loads: BeamLoads):
+    """Everything of the residual that does not depend on q (hoisted out of Newton loops):
+    reference strains and lengths, nodal gravity masses, nodal dead loads."""
     strain_ref, lengths = _element_data(model)
+    mass, first = _nodal_mass_data(model)
+    return strain_ref, lengths, mass, first, _nodal_loads(model, loads)
+
+
+def _residual_and_tangent(model: BeamModel, loads: BeamLoads, q: Float[Array, "n 6"],
+                          data=None):
+    """(residual (n, 6), tangent (6n, 6n)), both element-/node-wise assembled in one pass.
+    ``data``: :func:`_load_data` of (model, loads) if already computed."""
+    n_dof = 6 * model.n_nodes
+    strain_ref, lengths, mass, first, dead = _load_data(model, loads) if data is None else data
     fe, he = jax.vmap(_value_and_jacobian(jax.grad(_element_strain_energy)))(
         _gather(model, q), strain_ref, model.element_frames_ab, lengths, model.stiffness)
-    mass, first = _nodal_mass_data(model)
     fn, kn = jax.vmap(_value_and_jacobian(_nodal_gravity_and_load), (0, None, 0, 0, 0, 0))(
-        q, loads.gravity_a, mass, first, _nodal_loads(model, loads), loads.follower)
+        q, loads.gravity_a, mass, first, dead, loads.follower)
     res = _scatter_vectors(model, fe) - fn
     tangent = _scatter_matrices(n_dof, _element_dof_index(model),
                                 he.reshape(model.n_elements, 12, 12))

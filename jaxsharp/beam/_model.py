@@ -493,7 +493,8 @@ def arc_beam(center_a, start_a, axis_a, angle, n_elements: int, stiffness, mass,
     c = np.asarray(center_a, float)
     r0 = np.asarray(start_a, float) - c
     thetas = np.linspace(0.0, float(angle), int(n_elements) + 1)
-    x = np.stack([c + np.asarray(crv_to_dcm(jnp.asarray(t * axis))) @ r0 for t in thetas])
+    rotations = np.asarray(jax.jit(jax.vmap(crv_to_dcm))(jnp.asarray(thetas[:, None] * axis)))
+    x = c + rotations @ r0
     en = np.stack([np.arange(n_elements), np.arange(1, n_elements + 1)], 1)
     chords = x[1:] - x[:-1]
     ydir = np.cross(np.broadcast_to(axis, chords.shape), chords)

@@ -20,7 +20,7 @@ import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
 from ..rotation import crv_rescale
-from ._energy import _residual_and_tangent, static_residual
+from ._energy import _load_data, _residual_and_tangent, static_residual
 from ._model import BeamLoads, BeamModel, check_loads, free_dofs, from_free, reference_state
 
 __all__ = ["StaticSolution", "solve_static", "STATIC_SUCCESS", "STATIC_MAX_STEPS_REACHED",
@@ -74,8 +74,10 @@ def _newton_primal(inputs):
     rot_mask = np.tile(np.arange(6) >= 3, model.n_nodes)[free]
 
     def residual_and_tangent(x, lam):
+        scaled = loads.scale(lam)
+        data = _load_data(model, scaled)
         q = from_free(model, x, q_fixed)
-        r, k = _residual_and_tangent(model, loads.scale(lam), q)
+        r, k = _residual_and_tangent(model, scaled, q, data)
         return r.reshape(-1)[free], k[free][:, free]
 
     def newton(x_start, lam):
@@ -135,8 +137,9 @@ def solve_static(model: BeamModel, loads: BeamLoads, *, q0: Float[Array, "n 6"] 
     increment; convergence when the Newton step satisfies ``max|dx| <= atol + rtol max|x|``
     (x = free DOFs, m and rad); ``max_rotation`` (rad, default no limit): Newton steps whose
     largest nodal rotation increment exceeds it are shortened to it (a damped Newton far from
-    the solution; more load steps are usually the better remedy); ``throw``: raise (``eqx.error_if``) when not converged, else only
-    report it in the result (for vmapped sweeps).
+    the solution; more load steps are usually the better remedy); ``throw``: raise
+    (``eqx.error_if``) when not converged, else only report it in the result (for vmapped
+    sweeps).
 
     Differentiable (forward and reverse) with respect to every array leaf of ``model`` and
     ``loads`` through the implicit function theorem at the solution. One jitted program per mesh
@@ -162,8 +165,7 @@ def solve_static(model: BeamModel, loads: BeamLoads, *, q0: Float[Array, "n 6"] 
     return _solve_static_jit(model, loads, q0, settings, bool(throw))
 
 
-@eqx.filter_jit
-def _solve_static_jit(model, loads, q0, settings, throw):
+def _solve_static_impl(model, loads, q0, settings, throw):
     free = free_dofs(model)
     q_start = reference_state(model) if q0 is None else jnp.asarray(q0, jnp.float64)
     x0 = jax.lax.stop_gradient(q_start.reshape(-1)[free])
@@ -184,3 +186,8 @@ def _solve_static_jit(model, loads, q0, settings, throw):
                          "StaticSolution.residual_norm and .result.")
     return StaticSolution(q=q, residual_norm=residual_norm, n_steps=n_steps,
                           converged=converged, result=result.astype(jnp.int32))
+
+
+# the trace count is inspectable with eqx.debug.get_num_traces (tests: no recompilation)
+_solve_static_traced = eqx.debug.assert_max_traces(_solve_static_impl, max_traces=None)
+_solve_static_jit = eqx.filter_jit(_solve_static_traced)

@@ -52,13 +52,14 @@ def clamped_wing(*, span, chord, elastic_axis_fraction, cg_fraction, mass_per_le
                             name=name)
 
 
-def patil_wing(*, n_elements: int = 16, m_chordwise: int = 4, mirror: bool = True,
+def patil_wing(*, n_elements: int = 32, m_chordwise: int = 4, mirror: bool = True,
                gravity: bool = False) -> AeroelasticModel:
     """The Patil-Hodges-Cesnik HALE wing (J. Aircraft 38(1), 2001) at 20 km.
 
     Semi-span 16 m, chord 1 m, elastic axis = CG at mid-chord, 0.75 kg/m, torsional inertia
     0.1 kg m (edgewise rotary inertia 0.1, flap rotary inertia 1e-3 kg m: a thin wing),
-    GJ 1e4, EI flap 2e4, EI edge 4e6 N m^2, rho 0.0889 kg/m^3. Axial and shear stiffness 1e7 N (DESIGN.md: high enough not to matter).
+    GJ 1e4, EI flap 2e4, EI edge 4e6 N m^2, rho 0.0889 kg/m^3. Axial and shear stiffness 1e7 N
+    (DESIGN.md: high enough not to matter).
     """
     return clamped_wing(span=16.0, chord=1.0, elastic_axis_fraction=0.5, cg_fraction=0.5,
                         mass_per_length=0.75, inertia_cg_b=(0.1, 1e-3, 0.1), gj=1e4,

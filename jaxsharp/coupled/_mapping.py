@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..beam import BeamModel
+from ..beam import BeamModel, IndexArray
 from ..rotation import crv_to_dcm
 from ..uvlm import Surface
 
@@ -40,7 +40,7 @@ class ControlChannel(eqx.Module):
     hinge_a: Float[Array, "n1 3"]
     axis_a: Float[Array, "n1 3"]
     sign: Float[Array, " n1"]
-    vertex_mask: np.ndarray = eqx.field(static=True)
+    vertex_mask: IndexArray = eqx.field(static=True)  # 0/1 ints (hashable)
     channel: int = eqx.field(static=True)
 
 
@@ -110,7 +110,7 @@ def attach_surface(beam: BeamModel, surface: Surface, nodes, *, controls=(),
         span /= np.linalg.norm(span, axis=-1, keepdims=True)
         chans.append(ControlChannel(jnp.asarray(hinge), jnp.asarray(span),
                                     jnp.broadcast_to(jnp.asarray(sign, jnp.float64), (n1,)),
-                                    mask, int(channel)))
+                                    IndexArray(mask.astype(np.int64)), int(channel)))
     return AttachedSurface(jnp.asarray(offsets), tuple(chans), nodes, surface.mirror,
                            surface.name)
 
@@ -122,7 +122,7 @@ def _deflected_offsets(surf: AttachedSurface, controls):
         delta = controls[ch.channel] * ch.sign  # (N+1,)
         rot = jax.vmap(lambda d, ax: crv_to_dcm(d * ax))(delta, ch.axis_a)  # (N+1, 3, 3)
         rotated = ch.hinge_a[None] + jnp.einsum("nij,mnj->mni", rot, xi - ch.hinge_a[None])
-        xi = jnp.where(ch.vertex_mask[..., None], rotated, xi)
+        xi = jnp.where(np.asarray(ch.vertex_mask, bool)[..., None], rotated, xi)
     return xi
 
 
@@ -168,7 +168,8 @@ def nodal_aero_loads(surfaces: tuple[AttachedSurface, ...], n_nodes: int, q, lat
         # point = 0.5 (p_ij + p_ij+1), p_ij = 0.75 v_ij + 0.25 v_i+1j (quarter chord of panel i)
         w = 0.5 * f  # (M, N, 3) to each of columns j, j+1
         per_row = jnp.zeros((m, n + 1, 3), f.dtype).at[:, :-1].add(w).at[:, 1:].add(w)
-        vf = jnp.zeros((m + 1, n + 1, 3), f.dtype).at[:-1].add(0.75 * per_row).at[1:].add(0.25 * per_row)  # (M+1, N+1, 3)
+        vf = jnp.zeros((m + 1, n + 1, 3), f.dtype)  # vertex forces (M+1, N+1, 3)
+        vf = vf.at[:-1].add(0.75 * per_row).at[1:].add(0.25 * per_row)
         idx = np.asarray(s.nodes)
         arm = verts - q[idx, :3][None]
         node_f = jnp.sum(vf, axis=0)  # (N+1, 3)

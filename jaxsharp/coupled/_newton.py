@@ -37,6 +37,7 @@ class _Config(eqx.Module):
     rtol: float = eqx.field(static=True)
     max_step_norm: float | None = eqx.field(static=True)
     n_load_steps: int = eqx.field(static=True)
+    preconditioner: Callable | None = eqx.field(static=True)
 
 
 def _newton(x_start, args, lam, cfg):
@@ -47,8 +48,11 @@ def _newton(x_start, args, lam, cfg):
     def body(c):
         x, it, _, _ = c
         r = cfg.residual(x, args, lam)
-        jac = jax.jacfwd(cfg.residual)(x, args, lam)
-        dx = lx.linear_solve(lx.MatrixLinearOperator(jac), -r, lx.LU(), throw=False).value
+        if cfg.preconditioner is None:
+            jac = jax.jacfwd(cfg.residual)(x, args, lam)
+            dx = lx.linear_solve(lx.MatrixLinearOperator(jac), -r, lx.LU(), throw=False).value
+        else:
+            dx = _krylov_step(x, r, args, lam, cfg)
         if cfg.max_step_norm is not None:  # damping of huge first steps (divergent flutter etc.)
             big = jnp.max(jnp.abs(dx))
             dx = dx * jnp.minimum(1.0, cfg.max_step_norm / jnp.maximum(big, 1e-300))
@@ -62,6 +66,22 @@ def _newton(x_start, args, lam, cfg):
     init = (x_start, jnp.array(0), jnp.array(False), jnp.all(jnp.isfinite(x_start)))
     x, it, done, finite = jax.lax.while_loop(cond, body, init)
     return x, (it, done & finite)
+
+
+def _krylov_step(x, r, args, lam, cfg):
+    """Newton step by GMRES on the exact (matrix-free, jvp) Jacobian, right-preconditioned by
+    the LU factors of an approximate Jacobian (e.g. the structural tangent)."""
+    fn = lambda v: cfg.residual(v, args, lam)  # noqa: E731
+    _, jvp_fn = jax.linearize(fn, x)
+    lu = jax.scipy.linalg.lu_factor(cfg.preconditioner(x, args, lam, jvp_fn))
+    struct = jax.ShapeDtypeStruct(x.shape, x.dtype)
+    # right preconditioning: solve (J P) y = -r, dx = P y, with P = approx^-1 (y0 = -r is exact
+    # when the approximation is)
+    apply_p = lambda v: jax.scipy.linalg.lu_solve(lu, v)  # noqa: E731
+    op = lx.FunctionLinearOperator(lambda y: jvp_fn(apply_p(y)), struct)
+    sol = lx.linear_solve(op, -r, lx.GMRES(rtol=1e-9, atol=1e-14, restart=30, max_steps=120),
+                          options={"y0": -r}, throw=False)
+    return apply_p(sol.value)
 
 
 def _primal(inputs):
@@ -79,13 +99,19 @@ def _rewrite(x, aux, inputs):
 
 def newton_solve(residual: Callable, x0, args, *, max_steps: int = 30, atol: float = 1e-8,
                  rtol: float = 1e-10, project: Callable | None = None,
-                 max_step_norm: float | None = None, n_load_steps: int = 1) -> NewtonSolution:
+                 max_step_norm: float | None = None, n_load_steps: int = 1,
+                 preconditioner: Callable | None = None) -> NewtonSolution:
     """Solve ``residual(x, args, 1.0) = 0`` from ``x0``; differentiable in ``args`` (IFT).
 
     ``residual(x, args, lam)`` takes a continuation factor ``lam`` (the load factor): Newton
     converges at ``lam = k / n_load_steps`` for k = 1..n_load_steps in turn (``lax.scan``), each
     from the previous root. ``residual`` and ``project`` must be global (hashable, static)
-    functions. Convergence when
+    functions. With ``preconditioner(x, args, lam, jvp_fn) -> (n, n)`` (an approximate
+    Jacobian, e.g. the structural tangent; ``jvp_fn`` is the exact linearized residual at x)
+    each Newton step is solved by GMRES on the exact matrix-free Jacobian, right-preconditioned
+    by the LU factors of the approximation (Newton-Krylov); otherwise the dense ``jax.jacfwd``
+    Jacobian is LU-solved.
+    Convergence when
     the Newton step satisfies ``max|dx| <= atol + rtol max|x|``. The caller decides whether
     non-convergence raises (see ``converged`` and ``residual_norm``).
     """
@@ -93,7 +119,7 @@ def newton_solve(residual: Callable, x0, args, *, max_steps: int = 30, atol: flo
         raise ValueError(f"newton_solve: n_load_steps ({n_load_steps}) and max_steps "
                          f"({max_steps}) must be positive integers.")
     cfg = _Config(residual, project, int(max_steps), float(atol), float(rtol), max_step_norm,
-                  int(n_load_steps))
+                  int(n_load_steps), preconditioner)
     x0 = jax.lax.stop_gradient(jnp.asarray(x0, jnp.float64))
     x, (n_steps, converged) = optx.internal.implicit_jvp(_primal, _rewrite, (x0, args, cfg),
                                                          frozenset(), lx.LU())

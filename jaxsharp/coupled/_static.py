@@ -20,7 +20,14 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from ..beam import from_free, reference_state, static_residual, to_free
+from ..beam import (
+    free_dofs,
+    from_free,
+    reference_state,
+    static_residual,
+    tangent_stiffness,
+    to_free,
+)
 from ..beam._static import _rescale_free
 from ..rotation import rotation_y
 from ..uvlm import FlowConditions, steady_solve
@@ -60,6 +67,15 @@ def _full_residual(model, q, u_inf_a, controls, thrust, gravity_a, lam=1.0):
     return static_residual(model.beam, loads, q)
 
 
+def _structural_tangent_free(model, q, u_inf_a, controls, thrust, gravity_a, lam):
+    """Structural tangent on the free DOFs with the aerodynamic loads frozen at ``q``: the
+    preconditioner of the Newton-Krylov solves (exact but for the aerodynamic stiffness)."""
+    aero, _ = steady_loads(model, q, u_inf_a, controls)
+    loads = structural_loads(model, aero, thrust, gravity_a).scale(lam)
+    free = free_dofs(model.beam)
+    return tangent_stiffness(model.beam, loads, q)[free][:, free]
+
+
 def _project(x, args):
     model = args[0]
     n_free = len(to_free(model.beam, reference_state(model.beam)))
@@ -92,6 +108,13 @@ def _static_residual_free(x, args, lam):
                                               lam))
 
 
+def _static_preconditioner(x, args, lam, jvp_fn):
+    del jvp_fn
+    model, u_inf_a, controls, thrust, gravity_a = args
+    q = from_free(model.beam, x, reference_state(model.beam))
+    return _structural_tangent_free(model, q, u_inf_a, controls, thrust, gravity_a, lam)
+
+
 @eqx.filter_jit
 def static_aeroelastic(model: AeroelasticModel, u_inf, alpha, *, controls=None, thrust=None,
                        gravity: bool = True, q0=None, max_steps: int = 40,
@@ -113,7 +136,8 @@ def static_aeroelastic(model: AeroelasticModel, u_inf, alpha, *, controls=None, 
     q_start = reference_state(beam) if q0 is None else q0
     args = (model, u_inf_a, controls, thrust, g_a)
     sol = newton_solve(_static_residual_free, to_free(beam, q_start), args,
-                       max_steps=max_steps, project=_project, n_load_steps=n_load_steps)
+                       max_steps=max_steps, project=_project, n_load_steps=n_load_steps,
+                       preconditioner=_static_preconditioner)
     q = from_free(beam, sol.x, reference_state(beam))
     if throw:
         q = eqx.error_if(q, ~sol.converged, "static_aeroelastic: Newton did not converge "
@@ -166,6 +190,22 @@ def _trim_residual(x, args, lam):
     return jnp.concatenate([to_free(model.beam, r), balance[np.array([0, 2, 4])]])
 
 
+def _trim_preconditioner(x, args, lam, jvp_fn):
+    """Block upper-triangular approximation of the trim Jacobian: the structural tangent, the
+    exact columns of the trim unknowns (AoA, elevator, thrust: 3 jvps of the linearization) and
+    zero for the (aeroelastic) dependence of the balance on the deformation."""
+    model, u_inf = args
+    q, alpha, _, thrust, controls = _trim_unpack(x, args)
+    n_free = x.shape[0] - 3
+    k = _structural_tangent_free(model, q, freestream_a(u_inf, alpha), controls,
+                                 thrust * jnp.ones(model.n_thrust),
+                                 gravity_in_a(model.gravity, alpha), lam)
+    basis = jnp.eye(x.shape[0], dtype=x.dtype)[n_free:]
+    cols = jax.vmap(jvp_fn)(basis).T  # (n, 3)
+    jac = jnp.zeros((x.shape[0], x.shape[0]), x.dtype).at[:n_free, :n_free].set(k)
+    return jac.at[:, n_free:].set(cols)
+
+
 @eqx.filter_jit
 def trim(model: AeroelasticModel, u_inf, *, alpha0=0.05, elevator0=0.0, thrust0=None,
          q0=None, max_steps: int = 40, n_load_steps: int = 4, throw: bool = True
@@ -190,7 +230,8 @@ def trim(model: AeroelasticModel, u_inf, *, alpha0=0.05, elevator0=0.0, thrust0=
                                      jnp.asarray(elevator0, jnp.float64),
                                      jnp.asarray(thrust0, jnp.float64)])])
     sol = newton_solve(_trim_residual, x0, (model, u_inf), max_steps=max_steps,
-                       project=_project, n_load_steps=n_load_steps)
+                       project=_project, n_load_steps=n_load_steps,
+                       preconditioner=_trim_preconditioner)
     q, alpha, elevator, thrust, controls = _trim_unpack(sol.x, (model, u_inf))
     if throw:
         q = eqx.error_if(q, ~sol.converged, "trim: Newton did not converge; inspect with "

@@ -60,10 +60,10 @@ class Uniform(GustField):
 
 
 class _Discrete(GustField):
-    amplitude: Float[Array, ""]
+    amplitude: Float[Array, ""]  # noqa: F722
     front_g: Float[Array, "3"]
     direction_g: Float[Array, "3"]
-    convection_speed: Float[Array, ""]
+    convection_speed: Float[Array, ""]  # noqa: F722
     velocity_direction_g: Float[Array, "3"]
 
     def _s(self, x_g, t):
@@ -92,7 +92,7 @@ class OneMinusCosine(_Discrete):
     is ``amplitude`` (m/s) at ``s = length / 2``. ``length`` = gust length L_g (m).
     """
 
-    length: Float[Array, ""]
+    length: Float[Array, ""]  # noqa: F722
 
     def __init__(self, amplitude, length, *, front_g=(0.0, 0.0, 0.0),
                  direction_g=(-1.0, 0.0, 0.0), convection_speed=0.0,
@@ -123,7 +123,7 @@ class DARPA(OneMinusCosine):
     ``amplitude`` gives a downdraft.
     """
 
-    span_width: Float[Array, ""]
+    span_width: Float[Array, ""]  # noqa: F722
     centre_g: Float[Array, "3"]
     span_axis_g: Float[Array, "3"]
 
@@ -161,8 +161,8 @@ class Harmonic(_Discrete):
     the reduced frequency ``k = omega b / U = pi c / wavelength``.
     """
 
-    wavelength: Float[Array, ""]
-    phase: Float[Array, ""]
+    wavelength: Float[Array, ""]  # noqa: F722
+    phase: Float[Array, ""]  # noqa: F722
 
     def __init__(self, amplitude, wavelength, *, phase=0.0, front_g=(0.0, 0.0, 0.0),
                  direction_g=(-1.0, 0.0, 0.0), convection_speed=0.0,
@@ -201,8 +201,8 @@ class Updraft(GustField):
     ``drift_velocity_g`` (3,) moves the axis with the wind (m/s).
     """
 
-    w_core: Float[Array, ""]
-    radius: Float[Array, ""]
+    w_core: Float[Array, ""]  # noqa: F722
+    radius: Float[Array, ""]  # noqa: F722
     centre_g: Float[Array, "3"]
     drift_velocity_g: Float[Array, "3"]
 

@@ -1,4 +1,4 @@
-"""Rigid-body kinematics of the body frame A in G: quaternion, Euler angles, gravity, flight path."""
+"""Rigid-body kinematics of the body frame A in G: quaternion, Euler angles, gravity, path."""
 
 from ._kinematics import euler_angles as euler_angles
 from ._kinematics import euler_rate as euler_rate

@@ -10,8 +10,9 @@ the singular velocity by ``h^2 / sqrt(rc^4 + h^4)``, giving
 
     u = gamma / (4 pi) * c * r0 . (r1/|r1| - r2/|r2|) / sqrt(rc^4 |r0|^4 + |c|^4),
 
-finite everywhere (zero on the axis) for ``rc > 0``. Zero-length segments and targets on a
-segment end give zero; both are guarded with the double-``where`` trick so values *and*
+finite everywhere (zero on the axis) for ``rc > 0``. Zero-length segments, targets on a
+segment end and targets on the segment's line (``h < 1e-10 |r0|``, e.g. its own midpoint) give
+zero; both are guarded with the double-``where`` trick so values *and*
 gradients stay finite.
 """
 
@@ -19,6 +20,7 @@ import jax.numpy as jnp
 
 _TINY = 1e-30
 _INV_4PI = 1.0 / (4.0 * jnp.pi)
+_ON_AXIS = 1e-20  # (h / |r0|)^2 below which a target is on the segment's line
 
 
 def safe_norm(x, axis=-1, keepdims=False):
@@ -49,8 +51,13 @@ def segment_velocity_from_relative(r1, r2, e1, e2, r0, core_radius):
     l2 = jnp.sum(r0 * r0, axis=-1)
     ok = l2 > _TINY
     l2s = jnp.where(ok, l2, 1.0)
+    # a target on the segment's own line (h < 1e-10 |r0|: its own midpoint, a coincident
+    # segment) gets exactly zero; otherwise round-off in h ~ 1e-16 would be amplified by 1/rc^2
+    on_axis = c2 <= _ON_AXIS * l2s * l2s
+    ok = ok & ~on_axis
+    c2s = jnp.where(on_axis, l2s * l2s, c2)
     rc2 = core_radius * core_radius
-    den = jnp.sqrt(rc2 * rc2 * l2s * l2s + c2 * c2)
+    den = jnp.sqrt(rc2 * rc2 * l2s * l2s + c2s * c2s)
     dot = jnp.sum(r0 * (e1 - e2), axis=-1)
     scale = jnp.where(ok, _INV_4PI * dot / den, 0.0)
     return c * scale[..., None]

@@ -24,7 +24,7 @@ class FlowConditions(eqx.Module):
     u_inf_a: Float[Array, "3"]
     v_a: Float[Array, "3"]
     w_a: Float[Array, "3"]
-    c_ga: Float[Array, "3 3"]
+    c_ga: Float[Array, "3 3"]  # noqa: F722
     origin_g: Float[Array, "3"]
     field: Callable | None
 

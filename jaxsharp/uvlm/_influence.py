@@ -54,7 +54,7 @@ def _chunked(fn, points, chunk_size):
     return jax.lax.map(f, points, batch_size=chunk_size)
 
 
-def segment_grid_velocity(points, grid, s_span, s_chord, core_radius, chunk_size=256):
+def segment_grid_velocity(points, grid, s_span, s_chord, core_radius, chunk_size=32):
     """Velocity (T, 3) at ``points`` (T, 3) of a grid's segments with given strengths
     (spanwise (P+1, Q), chordwise (P, Q+1))."""
 
@@ -67,7 +67,7 @@ def segment_grid_velocity(points, grid, s_span, s_chord, core_radius, chunk_size
 
 
 def segment_grid_velocity_mirrored(points, grid, s_span, s_chord, core_radius, mirror,
-                                   chunk_size=256):
+                                   chunk_size=32):
     """:func:`segment_grid_velocity` plus, if ``mirror``, the image about y = 0."""
     u = segment_grid_velocity(points, grid, s_span, s_chord, core_radius, chunk_size)
     if mirror:
@@ -76,20 +76,20 @@ def segment_grid_velocity_mirrored(points, grid, s_span, s_chord, core_radius, m
     return u
 
 
-def grid_velocity(points, grid, circulation, core_radius, chunk_size=256):
+def grid_velocity(points, grid, circulation, core_radius, chunk_size=32):
     """Velocity (T, 3) induced at ``points`` (T, 3) by a ring grid with ring circulations."""
     s_span, s_chord = segment_strengths(circulation)
     return segment_grid_velocity(points, grid, s_span, s_chord, core_radius, chunk_size)
 
 
-def grid_velocity_mirrored(points, grid, circulation, core_radius, mirror, chunk_size=256):
+def grid_velocity_mirrored(points, grid, circulation, core_radius, mirror, chunk_size=32):
     """:func:`grid_velocity` plus, if ``mirror``, the image about y = 0."""
     s_span, s_chord = segment_strengths(circulation)
     return segment_grid_velocity_mirrored(points, grid, s_span, s_chord, core_radius, mirror,
                                           chunk_size)
 
 
-def ring_influence(points, normals, grid, core_radius, mirror=False, chunk_size=256):
+def ring_influence(points, normals, grid, core_radius, mirror=False, chunk_size=32):
     """Normal wash (T, P, Q) at ``points`` along ``normals`` (T, 3) of unit-circulation rings."""
 
     def fn_one(p, nrm, reflect):
@@ -110,7 +110,7 @@ def ring_influence(points, normals, grid, core_radius, mirror=False, chunk_size=
     return _chunked(fn, jnp.concatenate([points, normals], axis=1), chunk_size)
 
 
-def lattice_velocity_induced(points, grids, circulations, mirrors, core_radius, chunk_size=256):
+def lattice_velocity_induced(points, grids, circulations, mirrors, core_radius, chunk_size=32):
     """Velocity (T, 3) at ``points`` induced by several ring grids (bound and wake)."""
     u = jnp.zeros_like(points)
     for grid, gam, mir in zip(grids, circulations, mirrors, strict=True):

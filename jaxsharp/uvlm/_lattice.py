@@ -45,8 +45,8 @@ class Surface(eqx.Module):
         name: static label.
     """
 
-    vertices_a: Float[Array, "m1 n1 3"]
-    normal_rotation: Float[Array, "m n"]
+    vertices_a: Float[Array, "m1 n1 3"]  # noqa: F722
+    normal_rotation: Float[Array, "m n"]  # noqa: F722
     mirror: bool = eqx.field(static=True)
     name: str = eqx.field(static=True)
 
@@ -185,14 +185,16 @@ class ControlSurface(eqx.Module):
         hinge_chord_fraction: hinge position as a fraction of the local chord from the LE (-).
         span_range: static ``(eta_start, eta_end)``, fractions of the surface's span.
         deflection: rotation (rad) about the hinge line, trailing edge down positive (for a
-            surface running to starboard); an array leaf (differentiable).
+            surface running to starboard); an array leaf (differentiable). Vertices on the
+            stations within ``span_range`` rotate, so the panels next to the range ends are
+            half deflected (the linear model gives them half the normal rotation too).
         linear: static; True rotates only the panel normals (quasi-steady linear model), False
             rotates the trailing-edge vertices about the hinge (nonlinear geometry).
     """
 
     hinge_chord_fraction: float = eqx.field(static=True)
     span_range: tuple[float, float] = eqx.field(static=True)
-    deflection: Float[Array, ""]
+    deflection: Float[Array, ""]  # noqa: F722
     linear: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
@@ -309,8 +311,10 @@ def build_surface(
         if cs.linear:
             xi_mid = 0.5 * (xi_np[:-1] + xi_np[1:])
             in_chord = xi_mid > cs.hinge_chord_fraction
-            in_span = stations[:-1] & stations[1:]
-            mask = jnp.asarray(in_chord[:, None] & in_span[None, :], dtype=f64)
+            # as in the nonlinear model, whose end stations rotate, a panel with one station in
+            # the span range is half deflected
+            in_span = 0.5 * (stations[:-1].astype(float) + stations[1:].astype(float))
+            mask = jnp.asarray(in_chord[:, None] * in_span[None, :], dtype=f64)
             normal_rotation = normal_rotation + mask * delta
         else:
             hinge = le + cs.hinge_chord_fraction * chord_vec  # (N+1, 3)

@@ -1,15 +1,15 @@
 """Aerodynamic loads: per-segment Kutta-Joukowski plus the unsteady d(Gamma)/dt term.
 
-For every bound segment (the trailing-edge segment carries ``Gamma_wake[0] - Gamma[M-1]``, the
-net vorticity there, as in Simpson's and SHARPy's KJ method; with the wake panel length
-``U dt`` equal to the last bound panel's chord, the usual UVLM setting, this reproduces
-Theodorsen and Sears to about 1 % in magnitude up to k = 1 with M = 8, whereas omitting it
-overestimates the unsteady lift by O(chord/M)) ``F = rho * Gamma_seg * (V_local x dl)``, with ``V_local`` the air velocity
-relative to the lattice (free stream, body motion, gusts, minus the lattice's own motion) plus the
-velocity induced by all bound and wake vortices (mirror images included). The unsteady term
-``rho * dGamma/dt * area * normal`` is added per ring. Per-panel forces are lumped at the centre
-of each ring's leading segment: the leading segment's force, half of each side segment's force,
-the unsteady term and, for the last row, the trailing-edge segment's force.
+For every bound segment ``F = rho * Gamma_seg * (V_local x dl)``, with ``V_local`` the air
+velocity relative to the lattice (free stream, body motion, gusts, minus the lattice's own
+motion) plus the velocity induced by all bound and wake vortices (mirror images included). The
+trailing-edge segment carries the net ``Gamma_wake[0] - Gamma[M-1]`` (as in Simpson's and
+SHARPy's KJ method): with the wake panel length ``U dt`` equal to the last bound panel's chord,
+the usual UVLM setting, this reproduces Theodorsen and Sears within 1 % in magnitude up to k = 1
+with M = 8, whereas omitting it overestimates the unsteady lift by O(chord / M). The unsteady
+term ``rho * dGamma/dt * area * normal`` is added per ring. Per-panel forces are lumped at the
+centre of each ring's leading segment: the leading segment's force, half of each side segment's
+force, the unsteady term and, for the last row, the trailing-edge segment's force.
 """
 
 import equinox as eqx
@@ -34,9 +34,9 @@ class UVLMLoads(eqx.Module):
     panel_point_a: tuple
     force_a: Float[Array, "3"]
     moment_a: Float[Array, "3"]
-    surface_force_a: Float[Array, "s 3"]
-    lift: Float[Array, ""]
-    drag: Float[Array, ""]
+    surface_force_a: Float[Array, "s 3"]  # noqa: F722
+    lift: Float[Array, ""]  # noqa: F722
+    drag: Float[Array, ""]  # noqa: F722
 
 
 def lift_drag_directions(u_ref_a):

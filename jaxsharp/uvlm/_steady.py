@@ -21,7 +21,7 @@ from ._system import (
 from ._wake import straight_wake
 
 
-def steady_circulation(data, flow, t, wake_vertices_a, core_radius, chunk_size=256):
+def steady_circulation(data, flow, t, wake_vertices_a, core_radius, chunk_size=32):
     """Bound circulations (tuple of (M, N)) with every wake row at its strip's TE circulation."""
     a = bound_influence_matrix(data, core_radius, chunk_size)
     a = a + steady_wake_matrix(data, wake_vertices_a, core_radius, chunk_size)
@@ -42,7 +42,7 @@ def horseshoe_wake(lattice, direction_a, length):
 @jit_entry
 def steady_solve(lattice, flow: FlowConditions, rho, *, wake_vertices_a=None,
                  lattice_velocity_a=None, wake_length=None, core_radius=1e-6,
-                 moment_point_a=None, t=0.0, chunk_size: int = 256):
+                 moment_point_a=None, t=0.0, chunk_size: int = 32):
     """Steady circulation and loads on ``lattice`` in ``flow``.
 
     Args:
@@ -82,15 +82,15 @@ class SteadyAeroResult(eqx.Module):
     reference_area (m^2); circulation: tuple of (M, N); loads: the :class:`UVLMLoads`.
     """
 
-    cl: Float[Array, ""]
-    cdi: Float[Array, ""]
-    lift_n: Float[Array, ""]
-    drag_n: Float[Array, ""]
+    cl: Float[Array, ""]  # noqa: F722
+    cdi: Float[Array, ""]  # noqa: F722
+    lift_n: Float[Array, ""]  # noqa: F722
+    drag_n: Float[Array, ""]  # noqa: F722
     force_a: Float[Array, "3"]
     moment_a: Float[Array, "3"]
-    surface_lift_n: Float[Array, " s"]
-    surface_drag_n: Float[Array, " s"]
-    reference_area: Float[Array, ""]
+    surface_lift_n: Float[Array, " s"]  # noqa: F722
+    surface_drag_n: Float[Array, " s"]  # noqa: F722
+    reference_area: Float[Array, ""]  # noqa: F722
     circulation: tuple
     loads: UVLMLoads
 
@@ -98,7 +98,7 @@ class SteadyAeroResult(eqx.Module):
 @jit_entry
 def steady_aero(surfaces, u_inf, alpha, rho, *, beta=0.0, reference_area=None,
                 moment_point_a=None, core_radius=1e-6, wake_length=None,
-                chunk_size: int = 256) -> SteadyAeroResult:
+                chunk_size: int = 32) -> SteadyAeroResult:
     """Steady rigid aerodynamics at angle of attack ``alpha`` (rad) and sideslip ``beta`` (rad).
 
     The free stream in A is ``u_inf * (cos alpha cos beta, sin beta, sin alpha cos beta)``

@@ -38,7 +38,7 @@ def _flat_colloc(data: LatticeData):
     return pts, nrm
 
 
-def bound_influence_matrix(data: LatticeData, core_radius, chunk_size=256):
+def bound_influence_matrix(data: LatticeData, core_radius, chunk_size=32):
     """``A_cb`` (K, K): normal wash at every collocation point of every unit bound ring."""
     pts, nrm = _flat_colloc(data)
     cols = [ring_influence(pts, nrm, g.ring_vertices_a, core_radius, mir, chunk_size)
@@ -46,7 +46,7 @@ def bound_influence_matrix(data: LatticeData, core_radius, chunk_size=256):
     return jnp.concatenate(cols, axis=1)
 
 
-def wake_influence_matrix(data: LatticeData, wake_vertices_a, core_radius, chunk_size=256):
+def wake_influence_matrix(data: LatticeData, wake_vertices_a, core_radius, chunk_size=32):
     """``A_cw`` (K, sum M_wake N): normal wash at the collocation points of unit wake rings."""
     pts, nrm = _flat_colloc(data)
     cols = [ring_influence(pts, nrm, w, core_radius, mir, chunk_size).reshape(pts.shape[0], -1)
@@ -54,7 +54,7 @@ def wake_influence_matrix(data: LatticeData, wake_vertices_a, core_radius, chunk
     return jnp.concatenate(cols, axis=1)
 
 
-def steady_wake_matrix(data: LatticeData, wake_vertices_a, core_radius, chunk_size=256):
+def steady_wake_matrix(data: LatticeData, wake_vertices_a, core_radius, chunk_size=32):
     """Influence of wakes whose rows all carry their strip's trailing-edge circulation, added to
     the trailing-edge columns of ``A_cb`` (K, K)."""
     pts, nrm = _flat_colloc(data)
@@ -76,7 +76,7 @@ def noncirculatory_wash(data: LatticeData, flow, t):
     return jnp.concatenate(out)
 
 
-def wake_wash(data: LatticeData, wake_vertices_a, wake_circulation, core_radius, chunk_size=256):
+def wake_wash(data: LatticeData, wake_vertices_a, wake_circulation, core_radius, chunk_size=32):
     """Normal wash (K,) at the collocation points induced by the wakes' known circulation."""
     pts, nrm = _flat_colloc(data)
     u = lattice_velocity_induced(pts, wake_vertices_a, wake_circulation, data.mirrors,
@@ -100,7 +100,7 @@ def unflatten(data: LatticeData, flat):
 
 def loads_and_velocities(data: LatticeData, flow, t, rho, circulation, circulation_dot,
                          wake_vertices_a, wake_circulation, extra_points, core_radius,
-                         moment_point_a, chunk_size=256):
+                         moment_point_a, chunk_size=32):
     """Loads on the lattice and total velocity (air + induced) at ``extra_points`` (P, 3).
 
     One pass over all vortex grids serves both the segment midpoints (loads) and the extra

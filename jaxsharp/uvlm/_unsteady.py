@@ -30,6 +30,8 @@ from ._system import (
 )
 from ._wake import FreeWake, FrozenWake, PrescribedWake, WakeConvection, shift_rows, straight_wake
 
+_PRESCRIBED = PrescribedWake()
+
 
 class UVLMState(eqx.Module):
     """State of the UVLM, tuples over surfaces (all in A).
@@ -52,7 +54,7 @@ class UVLMState(eqx.Module):
     wake_vertices_a: tuple
     wake_velocity_a: tuple
     wake_velocity_prev_a: tuple
-    time: Float[Array, ""]
+    time: Float[Array, ""]  # noqa: F722
 
 
 def _convection_velocity(wake, data, flow, t, wake_vertices_a, u_total_extra, free_slices):
@@ -70,7 +72,7 @@ def _convection_velocity(wake, data, flow, t, wake_vertices_a, u_total_extra, fr
 
 @jit_entry
 def init_state(lattice, flow, dt, m_wake: int, *, lattice_velocity_a=None, t0=0.0,
-               steady: bool = False, core_radius=1e-6, chunk_size: int = 256) -> UVLMState:
+               steady: bool = False, core_radius=1e-6, chunk_size: int = 32) -> UVLMState:
     """Initial state: a straight wake of ``m_wake`` rows convected from the trailing edge with the
     air velocity there, zero circulation (impulsive start) or, with ``steady=True``, the steady
     solution on that same wake (an equilibrium of :func:`uvlm_step` in steady flow)."""
@@ -95,8 +97,8 @@ def init_state(lattice, flow, dt, m_wake: int, *, lattice_velocity_a=None, t0=0.
 
 @jit_entry
 def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
-              wake: WakeConvection = PrescribedWake(), core_radius=1e-6, moment_point_a=None,
-              chunk_size: int = 256, throw: bool = True):
+              wake: WakeConvection = _PRESCRIBED, core_radius=1e-6, moment_point_a=None,
+              chunk_size: int = 32, throw: bool = True):
     """One UVLM time step ``state(t) -> state(t + dt)`` and the loads at ``t + dt``.
 
     Args:
@@ -106,7 +108,9 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
         flow: :class:`FlowConditions` (air velocity relative to A at any point and time).
         state: :class:`UVLMState` at time t. dt: step (s). rho: air density (kg/m^3).
         wake: :class:`PrescribedWake`, :class:`FreeWake` or :class:`FrozenWake`.
-        core_radius: Vatistas core radius (m) of every vortex segment.
+        core_radius: Vatistas core radius (m) of every vortex segment (default 1e-6 m, which
+            leaves bound-lattice velocities unchanged; use ~0.05-0.1 panel chords for a free
+            wake, whose vertices pass close to other segments).
         moment_point_a: (3,) point for the moment (m, A); default the origin of A.
         throw: raise (``eqx.error_if``) on a non-finite circulation; False leaves NaNs in the
             output for vmapped sweeps.
@@ -168,8 +172,8 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
 
 @jit_entry
 def simulate(inputs, state: UVLMState, dt, n_steps: int, rho, *,
-             wake: WakeConvection = PrescribedWake(), core_radius=1e-6, moment_point_a=None,
-             chunk_size: int = 256, throw: bool = True, checkpoint: bool = False):
+             wake: WakeConvection = _PRESCRIBED, core_radius=1e-6, moment_point_a=None,
+             chunk_size: int = 32, throw: bool = True, checkpoint: bool = False):
     """March :func:`uvlm_step` ``n_steps`` times with ``lax.scan`` (prescribed motion).
 
     Args:
@@ -192,7 +196,7 @@ def simulate(inputs, state: UVLMState, dt, n_steps: int, rho, *,
 
 
 def induced_velocity(points_a, lattice, state: UVLMState, *, core_radius=1e-6,
-                     chunk_size: int = 256):
+                     chunk_size: int = 32):
     """Velocity (m/s, A) induced at ``points_a`` (P, 3) by the bound and wake vortices of a state
     on ``lattice`` (mirror images included), evaluated in blocks of ``chunk_size`` targets."""
     lattice = validate_lattice(lattice)

@@ -1,0 +1,209 @@
+"""The ``jaxsharp`` command line (DESIGN.md §10): a stable interface.
+
+Results go to stdout (a table, or one JSON object with ``--json``, keys named with units);
+progress and logs go to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _emit(result: dict, as_json: bool, table) -> None:
+    if as_json:
+        print(json.dumps(result))
+    else:
+        table(result)
+
+
+def _case(name: str, **kwargs):
+    from .cases import get_case
+
+    try:
+        return get_case(name, **kwargs)
+    except ValueError as err:
+        raise SystemExit(f"jaxsharp: {err}") from None
+
+
+# ----------------------------------------------------------------------------------------------
+# commands
+# ----------------------------------------------------------------------------------------------
+
+
+def cmd_cases(args) -> int:
+    from .cases import CASES
+
+    if args.json:
+        print(json.dumps({name: desc for name, (_, desc) in CASES.items()}))
+    else:
+        width = max(len(n) for n in CASES)
+        for name, (_, desc) in CASES.items():
+            print(f"{name:<{width}}  {desc}")
+    return 0
+
+
+def modes_result(name: str, n_modes: int = 8, n_elements: int | None = None) -> dict:
+    """Structural natural frequencies of a built-in case about its reference state."""
+    from .beam import natural_modes
+
+    kwargs = {} if n_elements is None else {"n_elements": n_elements}
+    model = _case(name, **kwargs)
+    modes = natural_modes(model.beam, n_modes=n_modes)
+    omega = np.asarray(modes.omega_rad_s)
+    labels = list(modes.labels) if modes.labels is not None else [""] * len(omega)
+    return {"case": name, "omega_rad_s": [float(w) for w in omega],
+            "frequency_hz": [float(w / (2 * np.pi)) for w in omega], "labels": labels,
+            "n_elements": int(model.beam.n_elements)}
+
+
+def cmd_modes(args) -> int:
+    res = modes_result(args.case, args.n_modes)
+
+    def table(r):
+        print(f"natural modes of '{r['case']}' (reference state)")
+        print(f"{'#':>3} {'omega [rad/s]':>14} {'f [Hz]':>10}  label")
+        for i, (w, f, lab) in enumerate(zip(r["omega_rad_s"], r["frequency_hz"], r["labels"],
+                                            strict=True)):
+            print(f"{i + 1:>3} {w:>14.4f} {f:>10.4f}  {lab}")
+
+    _emit(res, args.json, table)
+    return 0
+
+
+def aero_result(name: str, alpha_deg: float, u_inf: float | None = None) -> dict:
+    """Steady rigid aerodynamics (VLM, horseshoe wakes) of a built-in case at ``alpha_deg``."""
+    import jax.numpy as jnp
+
+    from .coupled import lattice
+    from .uvlm import steady_aero
+
+    model = _case(name)
+    speed = 30.0 if u_inf is None else float(u_inf)
+    q0 = jnp.concatenate([model.beam.node_positions_a, jnp.zeros_like(model.beam.node_positions_a)],
+                         axis=1)
+    surfaces, _ = lattice(model, q0)
+    res = steady_aero(surfaces, jnp.asarray(speed), jnp.deg2rad(jnp.asarray(alpha_deg)),
+                      model.rho, core_radius=model.core_radius)
+    names = [s.name for s in surfaces]
+    mirror = any(s.mirror for s in surfaces)
+    return {"case": name, "alpha_deg": float(alpha_deg), "u_inf_m_s": speed,
+            "rho_kg_m3": float(model.rho), "reference_area_m2": float(res.reference_area),
+            "mirror_image": bool(mirror), "cl": float(res.cl), "cdi": float(res.cdi),
+            "lift_n": float(res.lift_n), "drag_n": float(res.drag_n),
+            "surfaces": {n: {"lift_n": float(lf), "drag_n": float(dr)} for n, lf, dr in
+                         zip(names, np.asarray(res.surface_lift_n),
+                             np.asarray(res.surface_drag_n), strict=True)}}
+
+
+def cmd_aero(args) -> int:
+    res = aero_result(args.case, args.alpha_deg, args.u_inf)
+
+    def table(r):
+        note = " (with its mirror image: whole-wing coefficients)" if r["mirror_image"] else ""
+        print(f"steady rigid aerodynamics of '{r['case']}' at alpha = {r['alpha_deg']} deg, "
+              f"U = {r['u_inf_m_s']} m/s, rho = {r['rho_kg_m3']} kg/m^3{note}")
+        print(f"  CL = {r['cl']:.5f}   CDi = {r['cdi']:.6f}   lift = {r['lift_n']:.3f} N   "
+              f"induced drag = {r['drag_n']:.4f} N   S_ref = {r['reference_area_m2']:.3f} m^2")
+        for n, v in r["surfaces"].items():
+            print(f"  {n:<8} lift {v['lift_n']:10.3f} N   drag {v['drag_n']:9.4f} N")
+
+    _emit(res, args.json, table)
+    return 0
+
+
+def demo_result() -> dict:
+    """The most complete analysis available, on built-in cases with fast settings."""
+    from .beam import solve_static, zero_loads
+
+    out = {}
+    t0 = time.perf_counter()
+    _log("[1/3] Patil wing: clamped natural frequencies (32 elements)")
+    out["patil_modes"] = modes_result("patil-wing", n_modes=6, n_elements=32)
+    _log("[2/3] Patil wing: large static deflection under a tip follower load")
+    model = _case("patil-wing", n_elements=32).beam
+    loads = zero_loads(model)
+    tip = model.n_nodes - 1
+    loads = type(loads)(loads.dead_a.at[tip, 2].set(300.0), loads.follower,
+                        loads.distributed_a, loads.gravity_a)
+    sol = solve_static(model, loads, n_load_steps=4)
+    r_tip = np.asarray(sol.q[tip, :3])
+    out["patil_tip_load"] = {"tip_load_n": 300.0, "tip_position_m": r_tip.tolist(),
+                             "tip_deflection_m": float(r_tip[2]),
+                             "tip_shortening_m": float(16.0 - r_tip[1]),
+                             "newton_steps": int(sol.n_steps),
+                             "residual_norm": float(sol.residual_norm)}
+    _log("[3/3] Patil wing: steady rigid aerodynamics at 2 deg, 25 m/s")
+    out["patil_aero"] = aero_result("patil-wing", 2.0, 25.0)
+    out["wall_time_s"] = time.perf_counter() - t0
+    return out
+
+
+def cmd_demo(args) -> int:
+    res = demo_result()
+
+    def table(r):
+        m = r["patil_modes"]
+        print("jaxsharp demo — Patil-Hodges-Cesnik HALE wing (16 m, clamped, 20 km)")
+        print("\nNatural frequencies (rad/s), 32 elements:")
+        for i, (w, lab) in enumerate(zip(m["omega_rad_s"], m["labels"], strict=True)):
+            print(f"  {i + 1}. {w:9.4f}  {lab}")
+        s = r["patil_tip_load"]
+        print(f"\nLarge deflection under a {s['tip_load_n']:.0f} N vertical tip load: tip at "
+              f"({s['tip_position_m'][0]:.3f}, {s['tip_position_m'][1]:.3f}, "
+              f"{s['tip_position_m'][2]:.3f}) m — deflection {s['tip_deflection_m']:.3f} m, "
+              f"shortening {s['tip_shortening_m']:.3f} m ({s['newton_steps']} Newton steps, "
+              f"residual {s['residual_norm']:.1e})")
+        a = r["patil_aero"]
+        print(f"\nSteady VLM at alpha = 2 deg, 25 m/s (mirror image at the root): CL = "
+              f"{a['cl']:.4f}, CDi = {a['cdi']:.5f}, lift = {a['lift_n']:.1f} N")
+        print(f"\n(wall time {r['wall_time_s']:.1f} s including compilation)")
+
+    _emit(res, args.json, table)
+    return 0
+
+
+# ----------------------------------------------------------------------------------------------
+# parser
+# ----------------------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="jaxsharp", description="Differentiable aeroelasticity and "
+                                "flight dynamics of very flexible aircraft.")
+    sub = p.add_subparsers(dest="command", required=True)
+    d = sub.add_parser("demo", help="the main job on built-in cases, fast settings")
+    d.add_argument("--json", action="store_true")
+    d.set_defaults(func=cmd_demo)
+    c = sub.add_parser("cases", help="built-in cases with one line each")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=cmd_cases)
+    m = sub.add_parser("modes", help="structural natural frequencies of a case")
+    m.add_argument("case")
+    m.add_argument("--n-modes", type=int, default=8)
+    m.add_argument("--json", action="store_true")
+    m.set_defaults(func=cmd_modes)
+    a = sub.add_parser("aero", help="steady rigid aerodynamics: cl, cdi, lift_n")
+    a.add_argument("case")
+    a.add_argument("--alpha-deg", type=float, required=True)
+    a.add_argument("--u-inf", type=float, default=None, help="free-stream speed (m/s), default 30")
+    a.add_argument("--json", action="store_true")
+    a.set_defaults(func=cmd_aero)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

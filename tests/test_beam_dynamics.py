@@ -1,0 +1,345 @@
+"""Newmark-beta dynamics of the geometrically-exact beam, clamped and free flying.
+
+Physics checks: the discrete Newmark period of the first flap mode, numerical damping against
+the amplification matrix, energy and momentum conservation of a free-flying undamped beam, free
+fall under gravity, a tumbling (spinning) stiff body. Numerics: the coloured Jacobian against
+jax.jacfwd, the step residual, jit/vmap, gradients through simulate against finite differences.
+Meshes are small (2-6 elements) to keep the default run short.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+from jaxsharp import rotation
+from jaxsharp.beam import _dynamics as bd
+from jaxsharp.beam import _model as bm
+from jaxsharp.beam._energy import mass_matrix, tangent_stiffness
+
+
+def free_beam(n_elements=4, ea=1e5, lumped=False):
+    """A free 2 m beam along y_a, centred on the origin (node n/2 is the reference node)."""
+    model = bm.straight_beam((0.0, -1.0, 0.0), (0.0, 1.0, 0.0), n_elements,
+                             bm.section_stiffness(ea, ea, ea, 50.0, 50.0, 2e2),
+                             bm.section_mass(1.0, [0.02, 0.01, 0.01], cg_b=(0.0, 0.02, 0.0)),
+                             y_b_direction_a=(-1.0, 0.0, 0.0), clamped_nodes=())
+    if lumped:
+        model = bm.add_lumped_masses(model, [n_elements], 0.3, offset_a=[[0.05, 0.0, 0.02]],
+                                     inertia=[np.diag([1e-3, 2e-3, 3e-3])])
+    return model
+
+
+def vibrating_spinning_state(model, settings):
+    y = model.node_positions_a[:, 1]
+    q_dot = jnp.zeros((model.n_nodes, 6)).at[:, 2].set(0.3 * (y**2 - 1 / 3)).at[:, 3].set(
+        0.6 * y)
+    return bd.initial_state(model, settings, bm.zero_loads(model), q_dot=q_dot,
+                            w_a=jnp.array([0.5, 0.2, 1.0]), v_a=jnp.array([1.0, 0.0, 0.3]))
+
+
+def loaded(model):
+    loads = bm.zero_loads(model)
+    return eqx.tree_at(lambda l: (l.follower, l.dead_a), loads, (
+        loads.follower.at[-1, 2].set(3.0).at[-1, 3].set(0.5),
+        loads.dead_a.at[-1, 0].set(1.0)))
+
+
+# ------------------------------------------------------------------------------------------------
+# Jacobian and residual
+# ------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("free_flying", [False, True])
+def test_coloured_jacobian_matches_jacfwd(free_flying):
+    # The Newton matrix from compressed jvps (+ rigid rows by vjp) equals jax.jacfwd of the
+    # step residual to round-off: same derivatives, only compressed (rtol 1e-10).
+    model = free_beam(5, lumped=True)
+    if not free_flying:
+        model = eqx.tree_at(lambda m: m, model, replace_fn=lambda m: bm.BeamModel(
+            m.node_positions_a, m.element_frames_ab, m.stiffness, m.mass,
+            np.asarray(m.element_nodes), (0,), m.lumped_nodes, m.lumped_mass,
+            m.lumped_offset_a, m.lumped_inertia))
+    settings = bd.Newmark(0.02, 1e-3, free_flying=free_flying, reference_node=2 if free_flying
+                          else 0)
+    gravity = jnp.array([0.0, 0.0, -9.81])
+    state = vibrating_spinning_state(model, settings)
+    state = eqx.tree_at(lambda s: s.quat_ga, state, rotation.euler_to_quat(
+        jnp.array([0.1, 0.2, 0.3])))
+    loads = loaded(model)
+    dt = jnp.asarray(0.01)
+    jac = bd.newmark_tangent(model, state, loads, dt, settings, gravity)
+    layout = bd._layout(model, settings)
+    x = bd._unknowns(layout, state) + 0.1
+    jac = bd.newmark_tangent(model, state, loads, dt, settings, gravity,
+                             state_next=eqx.tree_at(lambda s: s.q_ddot, state,
+                                                    bd._split_unknowns(layout, state, x)[0]))
+    if free_flying:
+        jac = bd._sparse_jacobian(layout, lambda y: bd._step_residual(
+            y, model, state, loads, dt, settings, gravity), x)[1]
+    ref = jax.jacfwd(lambda y: bd._step_residual(y, model, state, loads, dt, settings,
+                                                 gravity))(x)
+    np.testing.assert_allclose(jac, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
+
+
+def test_step_satisfies_residual_and_linearises():
+    # newmark_residual vanishes at the state from newmark_step (to the Newton tolerance, scaled
+    # by the residual's force level) and jax.jacfwd of it gives the square E = dR/dx_{n+1}.
+    model = free_beam(3)
+    settings = bd.Newmark(free_flying=True, reference_node=0)
+    state = vibrating_spinning_state(model, settings)
+    loads = loaded(model)
+    gravity = jnp.array([0.0, 0.0, -9.81])
+    nxt = bd.newmark_step(model, state, loads, 0.02, settings, gravity)
+    res = bd.newmark_residual(model, nxt, state, loads, 0.02, settings, gravity)
+    flat, unravel = jax.flatten_util.ravel_pytree(res)
+    assert np.abs(flat).max() < 1e-7
+    x_next, unravel = jax.flatten_util.ravel_pytree(nxt)
+    e = jax.jacfwd(lambda x: jax.flatten_util.ravel_pytree(bd.newmark_residual(
+        model, unravel(x), state, loads, 0.02, settings, gravity))[0])(x_next)
+    assert e.shape == (x_next.size, x_next.size) and np.all(np.isfinite(e))
+
+
+# ------------------------------------------------------------------------------------------------
+# Clamped beam: Newmark period and numerical damping of the first flap mode
+# ------------------------------------------------------------------------------------------------
+
+
+def _first_flap_mode(model):
+    loads = bm.zero_loads(model)
+    q0 = bm.reference_state(model)
+    fd = bm.free_dofs(model)
+    k = np.asarray(tangent_stiffness(model, loads, q0))[np.ix_(fd, fd)]
+    m = np.asarray(mass_matrix(model, q0))[np.ix_(fd, fd)]
+    w2, vec = sl.eigh(k, m)
+    phi = vec[:, 0] / vec[:, 0].reshape(-1, 6)[-1, 2]
+    return np.sqrt(w2[0]), phi
+
+
+def _flap_run(alpha, n_steps, amp=1e-4):
+    # Patil wing (8 elements), axial/shear stiffness 1e7 N (high enough not to matter, low
+    # enough for round-off; 1e9 N makes the undamped nonlinear trapezoidal rule drift).
+    model = bm.patil_wing_beam(8, ea=1e7, ga=1e7)
+    omega, phi = _first_flap_mode(model)
+    q = bm.from_free(model, bm.to_free(model, bm.reference_state(model)) + amp * phi)
+    settings = bd.Newmark(alpha)
+    state = bd.initial_state(model, settings, q=q)
+    dt = 2 * np.pi / omega / 40
+    sol = jax.jit(lambda s: bd.simulate(model, s, bm.zero_loads(model), dt, n_steps,
+                                        settings))(state)
+    return model, omega, dt, sol
+
+
+def test_clamped_flap_period_matches_newmark_frequency():
+    # Linear average acceleration has the exact discrete frequency 2/dt atan(omega dt / 2) and
+    # no amplitude error; the tip deflection (1e-4 m, linear regime) must oscillate with that
+    # period. Zero crossings by linear interpolation: error << 1e-5 relative.
+    model, omega, dt, sol = _flap_run(0.0, 120)
+    assert omega == pytest.approx(2.243, rel=0.02)  # Patil clamped first flap mode (analytic)
+    z = np.asarray(sol.states.q[:, -1, 2])
+    t = np.asarray(sol.ts)
+    i = np.nonzero((z[:-1] > 0) & (z[1:] <= 0))[0]
+    tc = t[i] + (t[i + 1] - t[i]) * z[i] / (z[i] - z[i + 1])
+    period = np.mean(np.diff(tc))
+    expected = 2 * np.pi / (2 / dt * np.arctan(omega * dt / 2))
+    assert period == pytest.approx(expected, rel=1e-5)
+    energy = jax.vmap(lambda s: bd.total_energy(model, s))(sol.states)
+    # undamped linear: amplitude conserved (energy to 1e-6 relative)
+    assert np.abs(energy / energy[0] - 1).max() < 1e-6
+
+
+def test_numerical_damping_decays_like_amplification_matrix():
+    # With gamma = 1/2 + alpha, beta = (1 + alpha)^2 / 4 each step multiplies the first mode's
+    # amplitude by the spectral radius of the single-DOF Newmark amplification matrix at
+    # omega dt; energy ratio after N steps = rho^(2N). Tolerance 1e-3 relative on the decay
+    # exponent (sampling of the energy, small higher-mode content).
+    alpha = 0.05
+    model, omega, dt, sol = _flap_run(alpha, 120)
+    energy = np.asarray(jax.vmap(lambda s: bd.total_energy(model, s))(sol.states))
+    assert np.all(np.diff(energy) < 0)
+    gamma, beta = 0.5 + alpha, 0.25 * (1 + alpha) ** 2
+    h = omega * dt
+    a = np.array([[1 + beta * h**2, 0.0], [gamma * h**2, 1.0]])
+    b = np.array([[1 - (0.5 - beta) * h**2, 1.0], [-(1 - gamma) * h**2, 1.0]])
+    # states (omega x, dt v)-like: x+ = x + dt v + dt^2((1/2-b)a + b a+), a = -omega^2 x
+    rho = np.abs(np.linalg.eigvals(np.linalg.solve(a, b))).max()
+    n = len(energy) - 1
+    # the energy oscillates within a cycle with numerical damping; compare over whole cycles
+    steps_per_cycle = 40
+    k = (n // steps_per_cycle) * steps_per_cycle
+    measured = np.log(energy[k] / energy[0]) / (2 * k)
+    assert measured == pytest.approx(np.log(rho), rel=2e-2)
+
+
+# ------------------------------------------------------------------------------------------------
+# Free flight: conservation laws
+# ------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def free_flight_run():
+    model = free_beam(4, lumped=True)
+    settings = bd.Newmark(free_flying=True, reference_node=2)
+    state = vibrating_spinning_state(model, settings)
+    sol = jax.jit(lambda s: bd.simulate(model, s, bm.zero_loads(model), 0.01, 1000,
+                                        settings))(state)
+    return model, sol
+
+
+def test_free_flying_energy_conservation(free_flight_run):
+    # Undamped average acceleration conserves energy exactly for linear systems; for this
+    # nonlinear free-flying beam (spin 1.1 rad/s plus elastic vibration, 1000 steps = 10 s =
+    # ~1.8 turns) the drift stays at the time-discretisation level: bound 1e-4 relative.
+    model, sol = free_flight_run
+    energy = np.asarray(jax.vmap(lambda s: bd.total_energy(model, s))(sol.states))
+    drift = np.abs(energy / energy[0] - 1).max()
+    print(f"free-flight energy drift {drift:.3e}")
+    assert drift < 1e-4
+    assert np.all(np.asarray(sol.stats.result) == 0)
+
+
+def test_free_flying_momentum_conservation(free_flight_run):
+    # No external load: p_g and h_g (about the origin of G) are constant in the continuous
+    # problem. Newmark conserves them to O(dt^2): bounds 1e-3 relative (linear) and 1e-2
+    # relative (angular, includes the trapezoidal flight path) over 10 s at dt = 0.01 s.
+    model, sol = free_flight_run
+    mom = np.asarray(jax.vmap(lambda s: bd.momentum_g(model, s))(sol.states))
+    p0, h0 = np.linalg.norm(mom[0, :3]), np.linalg.norm(mom[0, 3:])
+    dp = np.abs(mom[:, :3] - mom[0, :3]).max() / p0
+    dh = np.abs(mom[:, 3:] - mom[0, 3:]).max() / h0
+    print(f"free-flight momentum drift: linear {dp:.3e}, angular {dh:.3e}")
+    assert dp < 1e-3
+    assert dh < 1e-2
+
+
+def test_free_fall_under_gravity():
+    # A free beam released at rest under uniform gravity falls rigidly with g: position_g =
+    # -1/2 g t^2 (trapezoidal position, constant acceleration: exact to round-off) and no
+    # deformation; the orientation (pitched, rolled) must not matter.
+    model = free_beam(3, lumped=True)
+    settings = bd.Newmark(free_flying=True, reference_node=0)
+    gravity = jnp.array([0.0, 0.0, -9.81])
+    quat = rotation.euler_to_quat(jnp.array([0.3, -0.2, 0.5]))
+    state = bd.initial_state(model, settings, quat_ga=quat, gravity_g=gravity)
+    sol = bd.simulate(model, state, bm.zero_loads(model), 0.05, 20, settings, gravity)
+    t = sol.ts[-1]
+    np.testing.assert_allclose(sol.states.position_g[-1], [0.0, 0.0, -0.5 * 9.81 * t**2],
+                               atol=1e-9)
+    np.testing.assert_allclose(sol.states.q[-1], bm.reference_state(model), atol=1e-9)
+    np.testing.assert_allclose(rotation.quat_to_dcm(sol.states.quat_ga[-1]) @
+                               sol.states.v_a[-1], [0.0, 0.0, -9.81 * t], atol=1e-9)
+
+
+def test_spinning_stiff_body_conserves_angular_momentum():
+    # A stiff (nearly rigid) free body with a CG offset tumbling about a non-principal axis:
+    # |h| about the CG and the vector h_g are constants; O(dt^2) discretisation: bound 1e-3.
+    model = free_beam(2, ea=1e6, lumped=True)
+    model = eqx.tree_at(lambda m: m.stiffness, model, model.stiffness * 1e3)
+    settings = bd.Newmark(free_flying=True, reference_node=1)
+    state = bd.initial_state(model, settings, w_a=jnp.array([2.0, 0.3, 1.5]))
+    sol = jax.jit(lambda s: bd.simulate(model, s, bm.zero_loads(model), 0.01, 300,
+                                        settings))(state)
+    mom = np.asarray(jax.vmap(lambda s: bd.momentum_g(model, s))(sol.states))
+    h = mom[:, 3:]
+    np.testing.assert_allclose(np.linalg.norm(h, axis=1), np.linalg.norm(h[0]), rtol=1e-3)
+    np.testing.assert_allclose(h, np.broadcast_to(h[0], h.shape), atol=1e-3 * np.abs(h[0]).max())
+    assert np.abs(np.asarray(sol.states.w_a[:, 0]) - 2.0).max() > 1e-2  # it really tumbles
+
+
+# ------------------------------------------------------------------------------------------------
+# Transformations and derivatives
+# ------------------------------------------------------------------------------------------------
+
+
+def test_jit_matches_plain_and_vmap_matches_loop():
+    model = free_beam(3)
+    settings = bd.Newmark(free_flying=True, reference_node=1)
+    loads = loaded(model)
+
+    def run(w0):
+        s = bd.initial_state(model, settings, loads, w_a=jnp.array([0.0, 0.0, w0]))
+        return bd.simulate(model, s, loads, 0.02, 5, settings).states.q[-1]
+
+    w0s = jnp.array([0.1, 0.7])
+    plain = run(w0s[0])
+    np.testing.assert_allclose(jax.jit(run)(w0s[0]), plain, rtol=1e-10, atol=1e-12)
+    batched = jax.jit(jax.vmap(run))(w0s)
+    np.testing.assert_allclose(batched[1], run(w0s[1]), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(batched[0], plain, rtol=1e-10, atol=1e-12)
+
+
+def test_gradient_through_simulate_matches_finite_differences():
+    # Scalar of the history: sum of squared tip deflection over 6 steps, as a function of a
+    # follower tip load, the stiffness scale and the initial spin. Forward (jvp) and reverse
+    # (grad) against central differences (eps 1e-5; rtol 1e-6 from truncation and the Newton
+    # tolerance).
+    model = free_beam(3)
+    settings = bd.Newmark(0.01, 1e-3, free_flying=True, reference_node=0, tolerance=1e-12)
+    loads0 = loaded(model)
+
+    def objective(p):
+        load, stiff, spin = p[0], p[1], p[2]
+        m = eqx.tree_at(lambda m: m.stiffness, model, model.stiffness * stiff)
+        lds = eqx.tree_at(lambda l: l.follower, loads0, loads0.follower * load)
+        s = bd.initial_state(m, settings, lds, w_a=jnp.array([0.0, 0.0, spin]))
+        sol = bd.simulate(m, s, lds, 0.02, 6, settings)
+        return jnp.sum(sol.states.q[:, -1, 2] ** 2) + jnp.sum(sol.states.q[:, -1, 0])
+
+    p = jnp.array([1.0, 1.0, 0.5])
+    f = jax.jit(objective)
+    g_rev = jax.jit(jax.grad(objective))(p)
+    eps = 1e-5
+    g_fd = np.array([(f(p.at[i].add(eps)) - f(p.at[i].add(-eps))) / (2 * eps)
+                     for i in range(3)])
+    np.testing.assert_allclose(g_rev, g_fd, rtol=1e-6, atol=1e-10)
+    direction = jnp.array([0.3, -0.5, 0.8])
+    _, jvp = jax.jit(lambda p, d: jax.jvp(objective, (p,), (d,)))(p, direction)
+    np.testing.assert_allclose(jvp, g_fd @ np.asarray(direction), rtol=1e-6)
+
+
+def test_rescale_rotations_keeps_rotation_and_angular_velocity():
+    # A CRV beyond pi is replaced by the equivalent one; C, the angular velocity C T psi_dot
+    # and its rate are unchanged (jvps through crv_rescale).
+    psi = jnp.array([[2.0, 2.5, -1.0], [0.1, 0.2, 0.3]])
+    psi_dot = jnp.array([[0.3, -0.2, 0.5], [1.0, 0.0, 0.0]])
+    psi_ddot = jnp.array([[0.1, 0.4, -0.3], [0.0, 2.0, 0.0]])
+    q = jnp.zeros((2, 6)).at[:, 3:].set(psi)
+    qd = jnp.zeros((2, 6)).at[:, 3:].set(psi_dot)
+    qdd = jnp.zeros((2, 6)).at[:, 3:].set(psi_ddot)
+    q1, qd1, qdd1 = bd.rescale_rotations(q, qd, qdd)
+    assert np.linalg.norm(q1[0, 3:]) <= np.pi and np.linalg.norm(psi[0]) > np.pi
+    np.testing.assert_allclose(q1[1], q[1])
+
+    def omega(p, pd):
+        return rotation.crv_to_dcm(p) @ rotation.crv_tangent(p) @ pd
+
+    for i in range(2):
+        np.testing.assert_allclose(rotation.crv_to_dcm(q1[i, 3:]), rotation.crv_to_dcm(psi[i]),
+                                   atol=1e-13)
+        w0, wd0 = jax.jvp(omega, (psi[i], psi_dot[i]), (psi_dot[i], psi_ddot[i]))
+        w1, wd1 = jax.jvp(omega, (q1[i, 3:], qd1[i, 3:]), (qd1[i, 3:], qdd1[i, 3:]))
+        np.testing.assert_allclose(w1, w0, atol=1e-12)
+        np.testing.assert_allclose(wd1, wd0, atol=1e-12)
+
+
+def test_no_retrace_and_bad_input():
+    model = free_beam(2)
+    settings = bd.Newmark(free_flying=True, reference_node=1)
+    state = bd.initial_state(model, settings)
+    step = eqx.debug.assert_max_traces(max_traces=1)(
+        lambda m, s, l, dt: bd.newmark_step(m, s, l, dt, settings))
+    step = jax.jit(step)
+    loads = bm.zero_loads(model)
+    step(model, state, loads, 0.01)
+    step(model, state, loads, 0.02)  # new dt value: no recompilation
+    clamped = bm.straight_beam((0, 0, 0), (0, 1, 0), 2, model.stiffness[0], model.mass[0],
+                               y_b_direction_a=(-1, 0, 0), clamped_nodes=(0,))
+    with pytest.raises(ValueError, match="reference node"):
+        bd.initial_state(clamped, bd.Newmark(free_flying=True, reference_node=1))
+    with pytest.raises(ValueError, match="DynamicState.q "):
+        bd.newmark_step(clamped, eqx.tree_at(lambda s: s.q, state, jnp.zeros((5, 6))), loads,
+                        0.01, settings)
+    with pytest.raises(ValueError, match="numerical_damping"):
+        bd.Newmark(-0.1)

@@ -1,0 +1,381 @@
+"""Unsteady VLM: Wagner, Kussner, Theodorsen, Sears (2-D limit), Kelvin, free-wake roll-up,
+steady limit, frozen wake, derivatives and transforms of the step."""
+
+import json
+import pathlib
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.special as sp
+from helpers import finite_difference_jvp
+
+from jaxsharp import gust, uvlm
+from jaxsharp.rotation import rotation_y
+
+REF = json.loads((pathlib.Path(__file__).parent / "data" / "uvlm_references.json").read_text())
+
+# 2-D limit: a lone wing of span 1e4 chords with ONE spanwise panel; its collocation points are
+# 5e3 chords from the tips, so 3-D effects are ~1e-3 (steady CL_alpha / 2 pi = 0.9993).
+# M = 8 chordwise panels, U dt = chord / M (wake panels as long as bound panels, the usual UVLM
+# setting), 200 steps (s = 2 U t / c up to 50) and a 200-row wake: nothing is truncated.
+M2D, SPAN2D, N_STEPS = 8, 1e4, 200
+U, CHORD, RHO = 1.0, 1.0, 1.0
+DT = CHORD / (M2D * U)
+SURF2D = uvlm.build_surface(jnp.array([0.0, -SPAN2D / 2, 0.0]), CHORD, SPAN2D, M2D, 1)
+XP = jnp.array([CHORD / 4, 0.0, 0.0])  # pitch axis: quarter chord (a = -1/2)
+
+
+def _sum_field(x, t, p):
+    return p[0](x, t) + p[1](x, t)
+
+
+class Case2D(eqx.Module):
+    """Prescribed motion of the 2-D plate: incidence, plunge, pitch, sharp-edged and harmonic
+    gusts (all array leaves, so every case shares one compilation)."""
+
+    alpha: jax.Array
+    h0: jax.Array
+    a0: jax.Array
+    omega: jax.Array
+    sharp: jax.Array
+    harmonic: jax.Array
+    wavelength: jax.Array
+
+    def __call__(self, t):
+        v0 = SURF2D.vertices_a
+        z = self.h0 * jnp.sin(self.omega * t)
+        zd = self.h0 * self.omega * jnp.cos(self.omega * t)
+        al = self.a0 * jnp.sin(self.omega * t)
+        ad = self.a0 * self.omega * jnp.cos(self.omega * t)
+        v = XP + (v0 - XP) @ rotation_y(al).T + jnp.array([0.0, 0.0, 1.0]) * z
+        vel = jnp.cross(jnp.array([0.0, 1.0, 0.0]) * ad, v - XP - jnp.array([0, 0, 1.0]) * z) \
+            + jnp.array([0.0, 0.0, 1.0]) * zd
+        field = gust.FunctionField(_sum_field, (
+            gust.SharpEdged(self.sharp, convection_speed=U),
+            gust.Harmonic(self.harmonic, self.wavelength, convection_speed=U)))
+        u_inf = U * jnp.stack([jnp.cos(self.alpha), 0.0, jnp.sin(self.alpha)])
+        return (SURF2D.with_vertices(v),), (vel,), uvlm.FlowConditions(u_inf, field=field)
+
+
+def case(**kw):
+    d = dict(alpha=0.0, h0=0.0, a0=0.0, omega=1.0, sharp=0.0, harmonic=0.0, wavelength=10.0)
+    d.update(kw)
+    return Case2D(**{k: jnp.asarray(v, dtype=jnp.float64) for k, v in d.items()})
+
+
+def run2d(c):
+    lat, _, _ = c(0.0)
+    st = uvlm.init_state(lat, uvlm.FlowConditions(jnp.array([U, 0.0, 0.0])), DT, N_STEPS)
+    final, loads = uvlm.simulate(c, st, DT, N_STEPS, RHO)
+    t = DT * np.arange(1, N_STEPS + 1)
+    cl = np.asarray(loads.force_a[:, 2]) / (0.5 * RHO * U**2 * CHORD * SPAN2D)
+    return t, cl, final, loads
+
+
+def indicial(s, ref):
+    return 1.0 - sum(a * np.exp(-b * s) for a, b in zip(ref["a"], ref["b"], strict=True))
+
+
+def theodorsen(k):
+    h1, h0 = sp.hankel2(1, k), sp.hankel2(0, k)
+    return h1 / (h1 + 1j * h0)
+
+
+def sears(k):
+    return (sp.j0(k) - 1j * sp.j1(k)) * theodorsen(k) + 1j * sp.j1(k)
+
+
+def first_harmonic(t, y, omega, periods=1):
+    """Complex amplitude Y of y = Re(Y e^{i omega t}) over the last ``periods`` periods."""
+    sel = t > t[-1] - periods * 2 * np.pi / omega
+    a = np.stack([np.ones(sel.sum()), np.cos(omega * t[sel]), np.sin(omega * t[sel])], 1)
+    co = np.linalg.lstsq(a, y[sel], rcond=None)[0]
+    return co[1] - 1j * co[2]
+
+
+def test_reference_functions_match_json():
+    for k, (re, im) in ((k, v) for k, v in REF["theodorsen_C"].items() if k[0] != "_"):
+        c = theodorsen(float(k))
+        assert abs(c.real - re) < 1e-4 and abs(c.imag - im) < 1e-4
+    for k, val in ((k, v) for k, v in REF["sears_abs"].items() if k[0] != "_"):
+        assert abs(abs(sears(float(k))) - val) < 1e-4
+
+
+def test_wagner_indicial_lift():
+    """Impulsive start at alpha = 0.01: CL / (2 pi alpha) vs Jones' Wagner approximation for
+    1 <= s <= 50. Tolerance 0.02: the UVLM lies 0.5-1.3 % below (the explicit shedding delays
+    the circulatory lift by dt/2; Jones' fit is itself ~0.5 % off Wagner's function); the first
+    step (s = 0.25) carries the impulsive added-mass spike and is excluded."""
+    alpha = 0.01
+    t, cl, final, _ = run2d(case(alpha=alpha))
+    s = 2 * U * t / CHORD
+    phi = cl / (2 * np.pi * alpha)
+    ref = indicial(s, REF["wagner_jones"])
+    sel = s >= 1.0
+    assert np.max(np.abs(phi[sel] - ref[sel])) < 0.02
+    assert phi[0] > 1.0  # the impulsive start's added-mass spike
+
+
+def test_kelvin_shedding_and_circulation_conservation():
+    """Kelvin's theorem, discretely: with the whole wake in the buffer, the spanwise vorticity
+    of the bound rings plus the wake sums to zero at every step, and the vortex shed in each
+    step (wake row 0 minus row 1) equals minus the change of the bound circulation (the last
+    ring's) over the previous step; the wake rows record the trailing-edge history."""
+    c = case(alpha=0.01, h0=0.02, omega=0.8)
+    lat, _, _ = c(0.0)
+    st = uvlm.init_state(lat, uvlm.FlowConditions(jnp.array([U, 0.0, 0.0])), DT, N_STEPS)
+
+    def body(state, _):
+        lat, vel, flow = c(state.time + DT)
+        new, _ = uvlm.uvlm_step(lat, vel, flow, state, DT, RHO)
+        return new, (new.circulation[0][:, 0], new.wake_circulation[0][:, 0])
+
+    _, (gb, gw) = jax.jit(lambda s: jax.lax.scan(body, s, None, length=60))(st)
+    gb, gw = np.asarray(gb), np.asarray(gw)
+    te = gb[:, -1]
+    for n in range(1, 60):
+        np.testing.assert_allclose(gw[n, :n], te[:n][::-1], rtol=0, atol=1e-14)
+        # spanwise segment strengths of the strip: bound leading ... TE (netted), wake rows
+        bound = np.concatenate([[gb[n, 0]], np.diff(gb[n]), [gw[n, 0] - gb[n, -1]]])
+        wake = np.concatenate([np.diff(gw[n]), [-gw[n, -1]]])
+        assert abs(bound.sum() + wake.sum()) < 1e-13 * np.abs(gb).max()
+        shed = gw[n, 0] - gw[n, 1] if n > 1 else gw[n, 0]
+        np.testing.assert_allclose(shed, te[n - 1] - (te[n - 2] if n > 1 else 0.0),
+                                   atol=1e-14)
+    assert np.abs(te).max() > 1e-3  # the test is not trivial
+
+
+def test_kussner_sharp_edged_gust():
+    """Sharp-edged gust w = 0.01 U convected at U; s from the gust front reaching the leading
+    edge. Vs Jones' three-term Kussner fit: within 0.015 for 2 <= s <= 50 (UVLM time/panel
+    discretisation of the gust entry; the front crosses one panel per step); vs the two-term
+    approximation in REFERENCES.md within 0.045, that fit's own departure from Kussner's
+    function (it differs from the three-term fit by up to 0.04)."""
+    w = 0.01
+    t, cl, _, _ = run2d(case(sharp=w))
+    s = 2 * U * t / CHORD
+    psi = cl / (2 * np.pi * w / U)
+    sel = s >= 2.0
+    assert np.max(np.abs(psi[sel] - indicial(s, REF["kussner_jones_three_term"])[sel])) < 0.015
+    assert np.max(np.abs(psi[sel] - indicial(s, REF["kussner_two_term"])[sel])) < 0.045
+    assert psi[0] < 0.25  # the lift builds up as the gust crosses the chord
+
+
+def _harmonic_case(kind, k):
+    omega = 2 * k * U / CHORD
+    b = CHORD / 2
+    if kind == "plunge":
+        h0 = 0.01
+        zc = -1j * h0  # z = h0 sin(wt) = Re(-i h0 e^{iwt})
+        zd, zdd = 1j * omega * zc, -(omega**2) * zc
+        lift = np.pi * RHO * b**2 * (-zdd) + 2 * np.pi * RHO * U * b * theodorsen(k) * (-zd)
+        return case(h0=h0, omega=omega), lift, omega
+    if kind == "pitch":
+        a0, a = 0.01, -0.5
+        ac = -1j * a0
+        ad, add = 1j * omega * ac, -(omega**2) * ac
+        lift = (np.pi * RHO * b**2 * (U * ad - b * a * add)
+                + 2 * np.pi * RHO * U * b * theodorsen(k) * (U * ac + b * (0.5 - a) * ad))
+        return case(a0=a0, omega=omega), lift, omega
+    w0 = 0.01  # Sears: gust at mid-chord w = w0 sin(wt - k)
+    lam = np.pi * CHORD / k
+    lift = 2 * np.pi * RHO * U * b * sears(k) * (-1j * w0 * np.exp(-1j * k))
+    return case(harmonic=w0, wavelength=lam), lift, omega
+
+
+@pytest.mark.parametrize("kind,k", [("plunge", 0.5), ("plunge", 1.0), ("pitch", 0.5),
+                                    ("pitch", 1.0), ("sears", 0.5), ("sears", 1.0)])
+def test_theodorsen_and_sears(kind, k):
+    """First harmonic of the lift over the last period vs Theodorsen (plunge; pitch about the
+    quarter chord) and Sears (convected sinusoidal gust). Magnitude within 1.5 % (M = 8 panel
+    and U dt = c/8 discretisation; measured 0.2-0.8 %). Phase: the explicit Kutta shedding
+    (seed Eq. 3: the new wake row takes the previous step's trailing-edge circulation) delays
+    the response by half a step, omega dt / 2 (3.6 deg at k = 0.5, 7.2 deg at k = 1); after
+    removing that known first-order lag the phase agrees within 1 deg."""
+    c, lift_ref, omega = _harmonic_case(kind, k)
+    t, cl, _, _ = run2d(c)
+    cl_ref = lift_ref / (0.5 * RHO * U**2 * CHORD)
+    cl_hat = first_harmonic(t, cl, omega)
+    assert abs(abs(cl_hat) / abs(cl_ref) - 1) < 0.015
+    lag = np.angle(cl_hat / cl_ref)
+    assert abs(lag + omega * DT / 2) < np.deg2rad(1.0), np.rad2deg(lag)
+
+
+@pytest.mark.slow
+def test_theodorsen_low_frequency():
+    """Plunge at k = 0.1 and 0.2 (three periods, wake never truncated): magnitude within 1 %,
+    phase within 0.5 deg once the half-step shedding lag omega dt / 2 is removed."""
+    for k in [0.1, 0.2]:
+        c, lift_ref, omega = _harmonic_case("plunge", k)
+        n = int(3 * 2 * np.pi / omega / DT)
+        lat, _, _ = c(0.0)
+        st = uvlm.init_state(lat, uvlm.FlowConditions(jnp.array([U, 0.0, 0.0])), DT, n)
+        _, loads = uvlm.simulate(c, st, DT, n, RHO)
+        t = DT * np.arange(1, n + 1)
+        cl = np.asarray(loads.force_a[:, 2]) / (0.5 * RHO * U**2 * CHORD * SPAN2D)
+        ratio = first_harmonic(t, cl, omega) / (lift_ref / (0.5 * RHO * U**2 * CHORD))
+        assert abs(abs(ratio) - 1) < 0.01
+        assert abs(np.angle(ratio) + omega * DT / 2) < np.deg2rad(0.5)
+
+
+def small_wing(mirror=False, m=3, n=8, span=4.0):
+    root = jnp.zeros(3) if mirror else jnp.array([0.0, -span / 2, 0.0])
+    return uvlm.build_surface(root, 1.0, span / 2 if mirror else span, m, n, mirror=mirror)
+
+
+def test_impulsive_start_converges_to_steady_state():
+    """A finite wing (AR 4) started impulsively reaches the steady solution on the same finite
+    wake (init_state(steady=True)) to 1e-6 once the starting vortex has left the buffer, and
+    the steady state is a fixed point of the step (to round-off)."""
+    s = small_wing(True, 3, 6)
+    dt, m_wake = 1.0 / 3, 24
+    flow = uvlm.FlowConditions(jnp.array([1.0, 0.0, 0.05]))
+    st0 = uvlm.init_state((s,), flow, dt, m_wake)
+    final, loads = uvlm.simulate(lambda t: ((s,), None, flow), st0, dt, 3 * m_wake, 1.0)
+    steady = uvlm.init_state((s,), flow, dt, m_wake, steady=True)
+    np.testing.assert_allclose(final.circulation[0], steady.circulation[0], rtol=1e-6)
+    again, _ = uvlm.uvlm_step((s,), None, flow, steady, dt, 1.0)
+    np.testing.assert_allclose(again.circulation[0], steady.circulation[0], rtol=1e-10)
+    np.testing.assert_allclose(again.wake_vertices_a[0], steady.wake_vertices_a[0], atol=1e-12)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_free_wake_rollup_symmetric(order):
+    """Lone AR-4 wing, free wake (Euler and Adams-Bashforth 2), core 0.05 chord: the wake stays
+    mirror-symmetric about y = 0 (1e-9: only round-off breaks it), the tip vortices roll inward
+    (|y| of the tip trailing line drops below the semi-span) and the tip lines ride above the
+    downwashed centre of the wake."""
+    s = small_wing(False, 3, 8)
+    dt, n = 1.0 / 3, 24
+    flow = uvlm.FlowConditions(jnp.array([1.0, 0.0, 0.1]))
+    st = uvlm.init_state((s,), flow, dt, n)
+    final, loads = uvlm.simulate(lambda t: ((s,), None, flow), st, dt, n, 1.0,
+                                 wake=uvlm.FreeWake(order), core_radius=0.05)
+    w = np.asarray(final.wake_vertices_a[0])
+    assert np.all(np.isfinite(w))
+    np.testing.assert_allclose(w[:, ::-1, 1], -w[:, :, 1], atol=1e-9)
+    np.testing.assert_allclose(w[:, ::-1, [0, 2]], w[:, :, [0, 2]], atol=1e-9)
+    old = w[n // 2:-2]  # older half of the wake, without the starting-vortex rows
+    # rolled inward: every older tip point by > 0.25 % of the semi-span, and more so with age
+    inward = 2.0 - np.abs(w[:, -1, 1])
+    assert np.all(inward[n // 2:-2] > 0.005)
+    assert np.mean(inward[n // 2:-2]) > 1.5 * np.mean(inward[2:n // 2])
+    z_rel = old[:, :, 2] - (old[:, :, 0] * 0.1)  # relative to the free-stream line
+    assert np.all(z_rel[:, -1] > z_rel[:, 4])  # tips above the centre
+    assert np.all(z_rel[:, 4] < 0)  # the centre is washed down
+    # the stored convection velocity of a free wake is air + induced velocity at its vertices
+    ind = uvlm.induced_velocity(final.wake_vertices_a[0].reshape(-1, 3), (s,), final,
+                                core_radius=0.05)
+    np.testing.assert_allclose(np.asarray(final.wake_velocity_a[0]).reshape(-1, 3),
+                               np.asarray(ind) + np.array([1.0, 0.0, 0.1]), atol=1e-12)
+    # prescribed wake of the same case stays on the free-stream line
+    fp, _ = uvlm.simulate(lambda t: ((s,), None, flow), st, dt, n, 1.0, core_radius=0.05)
+    np.testing.assert_allclose(np.asarray(fp.wake_vertices_a[0])[:, :, 1],
+                               np.broadcast_to(w[0, :, 1], w.shape[:2]), atol=1e-12)
+
+
+def _step_fn(s, dt, wake):
+    @jax.jit
+    def f(v, vel, gam, u_inf):
+        flow = uvlm.FlowConditions(u_inf)
+        st = uvlm.init_state((s.with_vertices(v),), flow, dt, 4)
+        st = eqx.tree_at(lambda x: (x.circulation, x.wake_circulation), st,
+                         ((gam[:3],), (gam[3:],)))
+        new, loads = uvlm.uvlm_step((s.with_vertices(v),), (vel,), flow, st, dt, 1.0,
+                                    wake=wake, core_radius=1e-3)
+        return new.circulation[0], new.wake_circulation[0], new.wake_vertices_a[0], \
+            loads.force_a, loads.moment_a, loads.panel_force_a[0]
+    return f
+
+
+def test_step_derivatives_vs_fd():
+    """jvp of one step (circulations, wake, loads) w.r.t. vertex positions, vertex velocities,
+    circulations and the free stream equals central differences (core 1e-3 > FD step, see
+    test_uvlm_steady). Free wake, so the wake-vertex update is differentiated too."""
+    s = uvlm.build_surface(jnp.array([0.0, -1.0, 0.0]), 1.0, 2.0, 3, 3, twist=0.03)
+    f = _step_fn(s, 0.25, uvlm.FreeWake(2))
+    key = jax.random.split(jax.random.PRNGKey(0), 4)
+    gam = 0.1 * jax.random.normal(key[0], (7, 3))
+    vel = 0.1 * jax.random.normal(key[1], s.vertices_a.shape)
+    primals = (s.vertices_a, vel, gam, jnp.array([1.0, 0.0, 0.08]))
+    tangents = (jax.random.normal(key[2], s.vertices_a.shape),
+                jax.random.normal(key[3], s.vertices_a.shape), jnp.ones((7, 3)),
+                jnp.array([0.1, 0.2, -0.3]))
+    _, jvp = jax.jvp(f, primals, tangents)
+    fd = finite_difference_jvp(f, primals, tangents, eps=1e-6)
+    # tolerance: FD truncation/round-off at eps 1e-6
+    for x, y in zip(jvp, fd, strict=True):
+        np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-8)
+
+
+@pytest.mark.slow
+def test_step_reverse_mode_matches_forward():
+    """<grad, t> == jvp along t for a scalar of the free-wake step outputs (reverse mode)."""
+    s = uvlm.build_surface(jnp.array([0.0, -1.0, 0.0]), 1.0, 2.0, 3, 3, twist=0.03)
+    f = _step_fn(s, 0.25, uvlm.FreeWake(2))
+    key = jax.random.split(jax.random.PRNGKey(0), 4)
+    primals = (s.vertices_a, 0.1 * jax.random.normal(key[1], s.vertices_a.shape),
+               0.1 * jax.random.normal(key[0], (7, 3)), jnp.array([1.0, 0.0, 0.08]))
+    tangents = (jax.random.normal(key[2], s.vertices_a.shape),
+                jax.random.normal(key[3], s.vertices_a.shape), jnp.ones((7, 3)),
+                jnp.array([0.1, 0.2, -0.3]))
+    scal = jax.jit(lambda *a: sum(jnp.sum(jnp.sin(o)) for o in f(*a)))
+    g = jax.jit(jax.grad(scal, argnums=(0, 1, 2, 3)))(*primals)
+    _, jv = jax.jvp(scal, primals, tangents)
+    np.testing.assert_allclose(sum(float(jnp.sum(a * b)) for a, b in zip(g, tangents,
+                                                                          strict=True)),
+                               float(jv), rtol=1e-9)
+
+
+def test_frozen_wake_and_vmap():
+    """Frozen wake: wake vertices unchanged, circulations shifted row by row (so jacfwd of the
+    step w.r.t. the wake circulation is the shift matrix); vmap over free-stream speeds equals
+    the loop of single calls."""
+    s = uvlm.build_surface(jnp.array([0.0, -1.0, 0.0]), 1.0, 2.0, 3, 3)
+    f = _step_fn(s, 0.25, uvlm.FrozenWake())
+    gam = jnp.arange(21.0).reshape(7, 3) / 21
+    args = (s.vertices_a, jnp.zeros_like(s.vertices_a), gam)
+    u_inf = jnp.array([1.0, 0.0, 0.05])
+    out = f(*args, u_inf)
+    st = uvlm.init_state((s,), uvlm.FlowConditions(u_inf), 0.25, 4)
+    np.testing.assert_allclose(out[2], st.wake_vertices_a[0], atol=0)
+    np.testing.assert_allclose(out[1][1:], gam[3:][:-1], atol=0)
+    np.testing.assert_allclose(out[1][0], gam[2], atol=0)
+    jac = jax.jacfwd(lambda g: f(args[0], args[1], g, u_inf)[1])(gam)  # (4, 3, 7, 3)
+    expect = np.zeros((4, 3, 7, 3))
+    for j in range(3):
+        expect[0, j, 2, j] = 1.0
+        for k in range(3):
+            expect[k + 1, j, 3 + k, j] = 1.0
+    np.testing.assert_allclose(jac, expect, atol=1e-14)
+    # vmap over free-stream speeds equals the loop
+    speeds = jnp.array([[1.0, 0, 0.05], [1.5, 0, 0.0], [0.7, 0, -0.1]])
+    batched = jax.vmap(lambda u: f(*args, u))(speeds)
+    for i in range(3):
+        single = f(*args, speeds[i])
+        for a, b in zip(batched, single, strict=True):
+            np.testing.assert_allclose(a[i], b, rtol=1e-12, atol=1e-14)
+
+
+def test_no_recompilation_for_new_values():
+    """simulate traces once for a given structure: new amplitudes/frequencies reuse it."""
+    count = {"n": 0}
+
+    class Counting(Case2D):
+        def __call__(self, t):
+            count["n"] += 1
+            return Case2D.__call__(self, t)
+
+    def mk(**kw):
+        d = dict(alpha=0.0, h0=0.0, a0=0.0, omega=1.0, sharp=0.0, harmonic=0.0, wavelength=10.)
+        d.update(kw)
+        return Counting(**{k: jnp.asarray(v, dtype=jnp.float64) for k, v in d.items()})
+
+    st = uvlm.init_state((SURF2D,), uvlm.FlowConditions(jnp.array([U, 0.0, 0.0])), DT, 8)
+    uvlm.simulate(mk(alpha=0.01), st, DT, 8, RHO)
+    n_first = count["n"]
+    uvlm.simulate(mk(alpha=0.02, h0=0.1), st, DT, 8, RHO)
+    assert count["n"] == n_first
