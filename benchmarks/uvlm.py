@@ -1,6 +1,7 @@
 """UVLM benchmark: Biot-Savart throughput (JAX vs NumPy, same kernel), unsteady step time of the
 test aircraft's lattice (wing 4x32, tail 4x8, fin 4x4, wake 100 rows) with prescribed and free
-wake, compile times and peak memory. Run: .venv/bin/python benchmarks/uvlm.py"""
+wake, compile times of the steady solve (and its jvp / vjp) on the HALE test aircraft's coupled
+lattice (2 chordwise panels) and peak memory. Run: .venv/bin/python benchmarks/uvlm.py"""
 
 import resource
 import statistics
@@ -79,7 +80,7 @@ def main():
     pts = rng.uniform([-1, -17, -1], [26, 17, 1], size=(2048, 3))
     n_seg = 101 * 32 + 100 * 33
     inter = pts.shape[0] * n_seg
-    f = jax.jit(lambda p, g, c: _influence.grid_velocity(p, g, c, 1e-3, 32))
+    f = jax.jit(lambda p, g, c: _influence.grid_velocity(p, g, c, 1e-3))
     args = (jnp.asarray(pts), jnp.asarray(grid), jnp.asarray(gam))
     c_jax, t_jax = timed(f, *args)
     t0 = time.perf_counter()
@@ -92,7 +93,35 @@ def main():
                  f"{inter / t_np / 1e6:.0f} M interactions/s",
                  f"JAX/NumPy speed-up {t_np / t_jax:.1f}x, max diff {err:.1e}"))
 
-    # 2. unsteady step of the test aircraft: 176 bound panels, wake 100 rows (4400 panels)
+    # 2. steady solve on the HALE coupled lattice: compile and run, value, jvp and vjp
+    from jaxsharp import beam, cases, coupled
+    model = cases.hale(n_wing=16, n_tail=4, n_fin=2, n_fuselage=5, m_chordwise=2)
+    hale, _ = coupled.lattice(model, beam.reference_state(model.beam))
+    verts = tuple(s.vertices_a for s in hale)
+    hflow = uvlm.FlowConditions(jnp.array([25.0 * np.cos(0.05), 0.0, 25.0 * np.sin(0.05)]))
+
+    def loads(v):
+        lat_v = tuple(s.with_vertices(x) for s, x in zip(hale, v, strict=True))
+        ld = uvlm.steady_solve(lat_v, hflow, 1.225, wake_length=3e4)[3]
+        return ld.force_a, ld.moment_a, ld.panel_force_a
+
+    def jvp(v):
+        return jax.jvp(loads, (v,), (jax.tree.map(jnp.ones_like, v),))
+
+    def vjp(v):
+        out, pull = jax.vjp(loads, v)
+        return pull(jax.tree.map(jnp.ones_like, out))
+
+    k = sum(s.m * s.n for s in hale)
+    for name, fn in [("value", loads), ("jvp", jvp), ("vjp", vjp)]:
+        t0 = time.perf_counter()
+        compiled = jax.jit(fn).lower(verts).compile()
+        c_time = time.perf_counter() - t0
+        _, t_run = timed(compiled, verts, repeat=5)
+        rows.append((f"steady_solve {name}, HALE lattice ({k} bound panels)",
+                     f"{t_run*1e3:.1f} ms", "", f"compile {c_time:.1f} s"))
+
+    # 3. unsteady step of the test aircraft: 176 bound panels, wake 100 rows (4400 panels)
     lat = aircraft_lattice()
     u = 30.0
     dt = 0.25 / u

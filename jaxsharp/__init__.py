@@ -4,7 +4,13 @@ Importing jaxsharp enables JAX's 64-bit mode (``jax_enable_x64``): every model a
 in float64. Frames, axes and units are documented once in :mod:`jaxsharp.conventions`.
 """
 
-import jax as _jax
+import os as _os
+
+# Small dense LU factorizations (a few hundred unknowns) are slower with OpenBLAS threads that spin
+# on a shared CPU; takes effect only if numpy/scipy were not imported before jaxsharp.
+_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 

@@ -9,6 +9,7 @@ Meshes are small (2-6 elements) to keep the default run short.
 
 import equinox as eqx
 import jax
+import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -55,33 +56,30 @@ def loaded(model):
 @pytest.mark.parametrize("free_flying", [False, True])
 def test_coloured_jacobian_matches_jacfwd(free_flying):
     # The Newton matrix from compressed jvps (+ rigid rows by vjp) equals jax.jacfwd of the
-    # step residual to round-off: same derivatives, only compressed (rtol 1e-10).
+    # step residual to round-off: same derivatives, only compressed (rtol 1e-10). With a lumped
+    # mass, follower and dead loads, gravity at a tilted attitude, damping of both kinds.
     model = free_beam(5, lumped=True)
     if not free_flying:
-        model = eqx.tree_at(lambda m: m, model, replace_fn=lambda m: bm.BeamModel(
-            m.node_positions_a, m.element_frames_ab, m.stiffness, m.mass,
-            np.asarray(m.element_nodes), (0,), m.lumped_nodes, m.lumped_mass,
-            m.lumped_offset_a, m.lumped_inertia))
-    settings = bd.Newmark(0.02, 1e-3, free_flying=free_flying, reference_node=2 if free_flying
-                          else 0)
+        model = bm.BeamModel(model.node_positions_a, model.element_frames_ab, model.stiffness,
+                             model.mass, np.asarray(model.element_nodes), (0,),
+                             model.lumped_nodes, model.lumped_mass, model.lumped_offset_a,
+                             model.lumped_inertia)
+    settings = bd.Newmark(0.02, 1e-3, free_flying=free_flying, reference_node=2)
     gravity = jnp.array([0.0, 0.0, -9.81])
     state = vibrating_spinning_state(model, settings)
     state = eqx.tree_at(lambda s: s.quat_ga, state, rotation.euler_to_quat(
         jnp.array([0.1, 0.2, 0.3])))
     loads = loaded(model)
     dt = jnp.asarray(0.01)
-    jac = bd.newmark_tangent(model, state, loads, dt, settings, gravity)
     layout = bd._layout(model, settings)
-    x = bd._unknowns(layout, state) + 0.1
-    jac = bd.newmark_tangent(model, state, loads, dt, settings, gravity,
-                             state_next=eqx.tree_at(lambda s: s.q_ddot, state,
-                                                    bd._split_unknowns(layout, state, x)[0]))
-    if free_flying:
-        jac = bd._sparse_jacobian(layout, lambda y: bd._step_residual(
-            y, model, state, loads, dt, settings, gravity), x)[1]
-    ref = jax.jacfwd(lambda y: bd._step_residual(y, model, state, loads, dt, settings,
-                                                 gravity))(x)
+    x = bd._unknowns(layout, state) + 0.1 * jnp.sin(jnp.arange(layout.n))
+    fn = lambda y: bd._step_residual(y, model, state, loads, dt, settings, gravity)  # noqa: E731
+    jac = bd._sparse_jacobian(layout, fn, x)[1]
+    ref = jax.jacfwd(fn)(x)
     np.testing.assert_allclose(jac, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
+    np.testing.assert_allclose(bd.newmark_tangent(model, state, loads, dt, settings, gravity),
+                               jax.jacfwd(fn)(bd._unknowns(layout, state)), rtol=1e-10,
+                               atol=1e-10 * np.abs(ref).max())
 
 
 def test_step_satisfies_residual_and_linearises():
@@ -158,19 +156,19 @@ def test_numerical_damping_decays_like_amplification_matrix():
     alpha = 0.05
     model, omega, dt, sol = _flap_run(alpha, 120)
     energy = np.asarray(jax.vmap(lambda s: bd.total_energy(model, s))(sol.states))
-    assert np.all(np.diff(energy) < 0)
+    assert energy[-1] < 0.99 * energy[0]
     gamma, beta = 0.5 + alpha, 0.25 * (1 + alpha) ** 2
     h = omega * dt
     a = np.array([[1 + beta * h**2, 0.0], [gamma * h**2, 1.0]])
     b = np.array([[1 - (0.5 - beta) * h**2, 1.0], [-(1 - gamma) * h**2, 1.0]])
     # states (omega x, dt v)-like: x+ = x + dt v + dt^2((1/2-b)a + b a+), a = -omega^2 x
     rho = np.abs(np.linalg.eigvals(np.linalg.solve(a, b))).max()
-    n = len(energy) - 1
-    # the energy oscillates within a cycle with numerical damping; compare over whole cycles
-    steps_per_cycle = 40
-    k = (n // steps_per_cycle) * steps_per_cycle
-    measured = np.log(energy[k] / energy[0]) / (2 * k)
-    assert measured == pytest.approx(np.log(rho), rel=2e-2)
+    # the energy ripples within a cycle (the discrete orbit is not the energy ellipse): fit
+    # log(energy) over the 3 cycles by least squares; slope = 2 log(rho) per step
+    steps = np.arange(len(energy))
+    slope = np.polyfit(steps, np.log(energy), 1)[0]
+    print(f"numerical damping: rho {rho:.8f}, measured {np.exp(slope / 2):.8f}")
+    assert slope / 2 == pytest.approx(np.log(rho), rel=1e-2)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -79,7 +79,7 @@ def _krylov_step(x, r, args, lam, cfg):
     # when the approximation is)
     apply_p = lambda v: jax.scipy.linalg.lu_solve(lu, v)  # noqa: E731
     op = lx.FunctionLinearOperator(lambda y: jvp_fn(apply_p(y)), struct)
-    sol = lx.linear_solve(op, -r, lx.GMRES(rtol=1e-9, atol=1e-14, restart=30, max_steps=120),
+    sol = lx.linear_solve(op, -r, lx.GMRES(rtol=1e-7, atol=1e-14, restart=30, max_steps=60),
                           options={"y0": -r}, throw=False)
     return apply_p(sol.value)
 

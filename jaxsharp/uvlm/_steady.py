@@ -7,42 +7,44 @@ from jaxtyping import Array, Float
 
 from ._flow import FlowConditions
 from ._jit import jit_entry
-from ._lattice import panel_areas, validate_lattice, validate_velocities
+from ._lattice import panel_areas, ring_vertices, validate_lattice, validate_velocities
 from ._loads import UVLMLoads, lift_drag_directions
 from ._system import (
-    bound_influence_matrix,
+    flatten,
     lattice_data,
     loads_and_velocities,
     noncirculatory_wash,
     solve,
-    steady_wake_matrix,
+    steady_influence_matrix,
+    steady_system,
     unflatten,
 )
 from ._wake import straight_wake
 
 
-def steady_circulation(data, flow, t, wake_vertices_a, core_radius, chunk_size=32):
+def steady_circulation(data, flow, t, wake_vertices_a, core_radius, chunk_size=None):
     """Bound circulations (tuple of (M, N)) with every wake row at its strip's TE circulation."""
-    a = bound_influence_matrix(data, core_radius, chunk_size)
-    a = a + steady_wake_matrix(data, wake_vertices_a, core_radius, chunk_size)
+    a = steady_influence_matrix(data, wake_vertices_a, core_radius, chunk_size)
     return unflatten(data, solve(a, -noncirculatory_wash(data, flow, t)))
+
+
+def _horseshoe(ring_vertices_a, direction_a, length):
+    d = jnp.asarray(direction_a, jnp.float64)
+    d = d / jnp.linalg.norm(d)
+    return tuple(straight_wake(r[-1], d, jnp.asarray(length), 1) for r in ring_vertices_a)
 
 
 def horseshoe_wake(lattice, direction_a, length):
     """One-row wakes from each trailing edge along ``direction_a`` (3,) over ``length`` (m):
     with the trailing-edge circulation on that row, equivalent to horseshoe vortices."""
-    from ._lattice import ring_geometry
-
-    d = jnp.asarray(direction_a, jnp.float64)
-    d = d / jnp.linalg.norm(d)
-    return tuple(straight_wake(ring_geometry(s).ring_vertices_a[-1], d, jnp.asarray(length), 1)
-                 for s in lattice)
+    return _horseshoe(tuple(ring_vertices(s.vertices_a) for s in validate_lattice(lattice)),
+                      direction_a, length)
 
 
 @jit_entry
 def steady_solve(lattice, flow: FlowConditions, rho, *, wake_vertices_a=None,
                  lattice_velocity_a=None, wake_length=None, core_radius=1e-6,
-                 moment_point_a=None, t=0.0, chunk_size: int = 32):
+                 moment_point_a=None, t=0.0, chunk_size: int | None = None):
     """Steady circulation and loads on ``lattice`` in ``flow``.
 
     Args:
@@ -50,6 +52,8 @@ def steady_solve(lattice, flow: FlowConditions, rho, *, wake_vertices_a=None,
             horseshoe wake along the free stream ``u_inf_a - v_a`` of length ``wake_length``
             (default 1000 times the largest lattice extent).
         lattice_velocity_a: steady vertex velocities (m/s), normally None.
+        chunk_size: static; targets per Biot-Savart block, None (default) = automatic (one
+            dense block below 2^20 target-segment pairs).
     Returns: ``(circulation tuple of (M, N), wake_circulation tuple of (M_wake, N),
         wake_vertices_a, UVLMLoads)``.
     """
@@ -61,16 +65,18 @@ def steady_solve(lattice, flow: FlowConditions, rho, *, wake_vertices_a=None,
         if wake_length is None:
             ext = jnp.max(jnp.stack([jnp.max(jnp.abs(s.vertices_a)) for s in lattice]))
             wake_length = 1000.0 * jnp.maximum(ext, 1.0)
-        wake_vertices_a = horseshoe_wake(lattice, flow.u_inf_a - flow.v_a, wake_length)
+        wake_vertices_a = _horseshoe(tuple(g.ring_vertices_a for g in data.geometry),
+                                     flow.u_inf_a - flow.v_a, wake_length)
     wake_vertices_a = tuple(wake_vertices_a)
+    system = steady_system(data, wake_vertices_a)
     gam = steady_circulation(data, flow, t, wake_vertices_a, core_radius, chunk_size)
     wgam = tuple(jnp.broadcast_to(g[-1], (w.shape[0] - 1, g.shape[1]))
                  for g, w in zip(gam, wake_vertices_a, strict=True))
     mp = jnp.zeros(3) if moment_point_a is None else jnp.asarray(moment_point_a, jnp.float64)
     zeros = tuple(jnp.zeros_like(g) for g in gam)
     loads, _ = loads_and_velocities(data, flow, t, jnp.asarray(rho, jnp.float64), gam, zeros,
-                                    wake_vertices_a, wgam, jnp.zeros((0, 3)), core_radius, mp,
-                                    chunk_size)
+                                    tuple(g[-1] for g in gam), (system,), (flatten(gam),),
+                                    jnp.zeros((0, 3)), core_radius, mp, chunk_size)
     return gam, wgam, wake_vertices_a, loads
 
 
@@ -98,7 +104,7 @@ class SteadyAeroResult(eqx.Module):
 @jit_entry
 def steady_aero(surfaces, u_inf, alpha, rho, *, beta=0.0, reference_area=None,
                 moment_point_a=None, core_radius=1e-6, wake_length=None,
-                chunk_size: int = 32) -> SteadyAeroResult:
+                chunk_size: int | None = None) -> SteadyAeroResult:
     """Steady rigid aerodynamics at angle of attack ``alpha`` (rad) and sideslip ``beta`` (rad).
 
     The free stream in A is ``u_inf * (cos alpha cos beta, sin beta, sin alpha cos beta)``

@@ -3,15 +3,17 @@
 Unknowns are the bound ring circulations of all surfaces, flattened surface by surface
 (row-major ``(M, N)`` each). The non-penetration condition at the collocation points reads
 ``A_cb Gamma_b + A_cw Gamma_w + w = 0`` (seed Eq. 1), with ``w`` the normal component of the
-non-circulatory velocity (air relative to A, minus lattice motion).
+non-circulatory velocity (air relative to A, minus lattice motion). All bound and wake segments
+of all surfaces (mirror images included) form flat :class:`~._influence.SegmentSystem` s, so each
+assembly is one (targets x segments) block.
 """
 
 from typing import NamedTuple
 
 import jax.numpy as jnp
-import lineax as lx
+import numpy as np
 
-from ._influence import lattice_velocity_induced, ring_influence
+from ._influence import SegmentSystem, build_system, normal_influence, system_velocity
 from ._lattice import RingGeometry, collocation_points, ring_geometry, ring_vertices
 from ._loads import assemble_loads, panel_loads, segment_geometry, surface_segment_strengths
 
@@ -32,79 +34,116 @@ def lattice_data(lattice, lattice_velocity_a) -> LatticeData:
     return LatticeData(geoms, rv, cv, tuple(s.mirror for s in lattice))
 
 
+def _shapes(data: LatticeData):
+    return [g.collocation_a.shape[:2] for g in data.geometry]
+
+
+def _ring_indices(shapes):
+    out, k = [], 0
+    for m, n in shapes:
+        out.append(k + np.arange(m * n).reshape(m, n))
+        k += m * n
+    return out, k
+
+
+def bound_system(data: LatticeData) -> SegmentSystem:
+    """Segments of all bound ring lattices; circulation vector = flat bound circulations (K,)."""
+    idx, k = _ring_indices(_shapes(data))
+    return build_system(tuple(g.ring_vertices_a for g in data.geometry), idx, data.mirrors, k)
+
+
+def wake_system(data: LatticeData, wake_vertices_a) -> SegmentSystem:
+    """Segments of all wakes; circulation vector = flat wake circulations (sum M_wake N,)."""
+    idx, k = _ring_indices([(w.shape[0] - 1, w.shape[1] - 1) for w in wake_vertices_a])
+    return build_system(tuple(wake_vertices_a), idx, data.mirrors, k)
+
+
+def steady_system(data: LatticeData, wake_vertices_a) -> SegmentSystem:
+    """Bound lattices plus wakes whose rows all carry their strip's trailing-edge circulation;
+    circulation vector = flat bound circulations (K,)."""
+    idx, k = _ring_indices(_shapes(data))
+    widx = [np.broadcast_to(i[-1], (w.shape[0] - 1, i.shape[1]))
+            for i, w in zip(idx, wake_vertices_a, strict=True)]
+    grids = tuple(g.ring_vertices_a for g in data.geometry) + tuple(wake_vertices_a)
+    return build_system(grids, idx + widx, data.mirrors * 2, k)
+
+
+def flatten(arrays):
+    return jnp.concatenate([jnp.reshape(a, (-1,)) for a in arrays])
+
+
 def _flat_colloc(data: LatticeData):
     pts = jnp.concatenate([g.collocation_a.reshape(-1, 3) for g in data.geometry])
     nrm = jnp.concatenate([g.normal_a.reshape(-1, 3) for g in data.geometry])
     return pts, nrm
 
 
-def bound_influence_matrix(data: LatticeData, core_radius, chunk_size=32):
+def bound_influence_matrix(data: LatticeData, core_radius, chunk_size=None):
     """``A_cb`` (K, K): normal wash at every collocation point of every unit bound ring."""
     pts, nrm = _flat_colloc(data)
-    cols = [ring_influence(pts, nrm, g.ring_vertices_a, core_radius, mir, chunk_size)
-            .reshape(pts.shape[0], -1) for g, mir in zip(data.geometry, data.mirrors, strict=True)]
-    return jnp.concatenate(cols, axis=1)
+    return normal_influence(pts, nrm, bound_system(data), core_radius, chunk_size)[0]
 
 
-def wake_influence_matrix(data: LatticeData, wake_vertices_a, core_radius, chunk_size=32):
+def wake_influence_matrix(data: LatticeData, wake_vertices_a, core_radius, chunk_size=None):
     """``A_cw`` (K, sum M_wake N): normal wash at the collocation points of unit wake rings."""
     pts, nrm = _flat_colloc(data)
-    cols = [ring_influence(pts, nrm, w, core_radius, mir, chunk_size).reshape(pts.shape[0], -1)
-            for w, mir in zip(wake_vertices_a, data.mirrors, strict=True)]
-    return jnp.concatenate(cols, axis=1)
+    return normal_influence(pts, nrm, wake_system(data, wake_vertices_a), core_radius,
+                            chunk_size)[0]
 
 
-def steady_wake_matrix(data: LatticeData, wake_vertices_a, core_radius, chunk_size=32):
-    """Influence of wakes whose rows all carry their strip's trailing-edge circulation, added to
-    the trailing-edge columns of ``A_cb`` (K, K)."""
+def steady_influence_matrix(data: LatticeData, wake_vertices_a, core_radius, chunk_size=None):
+    """``A_cb`` plus the influence of wakes carrying the trailing-edge circulation (K, K)."""
     pts, nrm = _flat_colloc(data)
-    blocks = []
-    for g, w, mir in zip(data.geometry, wake_vertices_a, data.mirrors, strict=True):
-        m, n = g.collocation_a.shape[:2]
-        strip = ring_influence(pts, nrm, w, core_radius, mir, chunk_size).sum(axis=1)  # (K, N)
-        blk = jnp.zeros((pts.shape[0], m, n), pts.dtype).at[:, m - 1, :].set(strip)
-        blocks.append(blk.reshape(pts.shape[0], -1))
-    return jnp.concatenate(blocks, axis=1)
+    return normal_influence(pts, nrm, steady_system(data, wake_vertices_a), core_radius,
+                            chunk_size)[0]
+
+
+def bound_matrix_and_wake_wash(data: LatticeData, wake_vertices_a, wake_circulation,
+                               core_radius, chunk_size=None):
+    """``A_cb`` (K, K) and the normal wash (K,) of the wakes' known circulation, one pass."""
+    pts, nrm = _flat_colloc(data)
+    return normal_influence(pts, nrm, bound_system(data), core_radius, chunk_size,
+                            known=(wake_system(data, wake_vertices_a),),
+                            known_circulations=(flatten(wake_circulation),))
 
 
 def noncirculatory_wash(data: LatticeData, flow, t):
     """``w`` (K,): (air velocity relative to A - lattice velocity) . normal at collocation."""
-    out = []
-    for g, cv in zip(data.geometry, data.collocation_velocity_a, strict=True):
-        u = flow(g.collocation_a, t) - cv
-        out.append(jnp.sum(u * g.normal_a, axis=-1).reshape(-1))
-    return jnp.concatenate(out)
+    pts, nrm = _flat_colloc(data)
+    cv = jnp.concatenate([v.reshape(-1, 3) for v in data.collocation_velocity_a])
+    return jnp.sum((flow(pts, t) - cv) * nrm, axis=-1)
 
 
-def wake_wash(data: LatticeData, wake_vertices_a, wake_circulation, core_radius, chunk_size=32):
+def wake_wash(data: LatticeData, wake_vertices_a, wake_circulation, core_radius,
+              chunk_size=None):
     """Normal wash (K,) at the collocation points induced by the wakes' known circulation."""
     pts, nrm = _flat_colloc(data)
-    u = lattice_velocity_induced(pts, wake_vertices_a, wake_circulation, data.mirrors,
-                                 core_radius, chunk_size)
+    u = system_velocity(pts, (wake_system(data, wake_vertices_a),),
+                        (flatten(wake_circulation),), core_radius, chunk_size)
     return jnp.sum(u * nrm, axis=-1)
 
 
 def solve(a, rhs):
-    """LU solve of the non-penetration system (lineax; differentiable)."""
-    return lx.linear_solve(lx.MatrixLinearOperator(a), rhs, solver=lx.LU()).value
+    """LU solve of the non-penetration system (differentiable)."""
+    return jnp.linalg.solve(a, rhs)
 
 
 def unflatten(data: LatticeData, flat):
     out, k = [], 0
-    for g in data.geometry:
-        m, n = g.collocation_a.shape[:2]
+    for m, n in _shapes(data):
         out.append(flat[k:k + m * n].reshape(m, n))
         k += m * n
     return tuple(out)
 
 
 def loads_and_velocities(data: LatticeData, flow, t, rho, circulation, circulation_dot,
-                         wake_vertices_a, wake_circulation, extra_points, core_radius,
-                         moment_point_a, chunk_size=32):
+                         wake_circulation_row0, sources, source_circulations, extra_points,
+                         core_radius, moment_point_a, chunk_size=None):
     """Loads on the lattice and total velocity (air + induced) at ``extra_points`` (P, 3).
 
-    One pass over all vortex grids serves both the segment midpoints (loads) and the extra
-    targets (free-wake vertices), so a free-wake step evaluates each source once.
+    ``sources``: the :class:`SegmentSystem` s of all bound and wake vortices, with their
+    circulation vectors. One pass over all segments serves both the segment midpoints (loads)
+    and the extra targets (free-wake vertices), so a free-wake step evaluates each source once.
     """
     segs, targets = [], []
     for g in data.geometry:
@@ -113,21 +152,19 @@ def loads_and_velocities(data: LatticeData, flow, t, rho, circulation, circulati
         targets += [span_seg[0].reshape(-1, 3), chord_seg[0].reshape(-1, 3)]
     targets.append(extra_points)
     pts = jnp.concatenate(targets)
-    grids = tuple(g.ring_vertices_a for g in data.geometry) + tuple(wake_vertices_a)
-    gams = tuple(circulation) + tuple(wake_circulation)
-    u = lattice_velocity_induced(pts, grids, gams, data.mirrors * 2, core_radius, chunk_size)
+    u = system_velocity(pts, sources, source_circulations, core_radius, chunk_size)
     u = u + flow(pts, t)
     forces, points, k = [], [], 0
-    for g, rv, (span_seg, chord_seg), gam, gdot, gw in zip(
+    for g, rv, (span_seg, chord_seg), gam, gdot, gw0 in zip(
             data.geometry, data.ring_velocity_a, segs, circulation, circulation_dot,
-            wake_circulation, strict=True):
-        ns, nc = span_seg[0].shape[0] * span_seg[0].shape[1], chord_seg[0].shape[0] * \
-            chord_seg[0].shape[1]
+            wake_circulation_row0, strict=True):
+        ns = span_seg[0].shape[0] * span_seg[0].shape[1]
+        nc = chord_seg[0].shape[0] * chord_seg[0].shape[1]
         v_span = u[k:k + ns].reshape(span_seg[0].shape) - 0.5 * (rv[:, :-1] + rv[:, 1:])
         k += ns
         v_chord = u[k:k + nc].reshape(chord_seg[0].shape) - 0.5 * (rv[:-1] + rv[1:])
         k += nc
-        s_span, s_chord = surface_segment_strengths(gam, gw[0])
+        s_span, s_chord = surface_segment_strengths(gam, gw0)
         f, p = panel_loads(rho, s_span, s_chord, span_seg, chord_seg, v_span, v_chord, gdot,
                            g.area, g.normal_a)
         forces.append(f)

@@ -15,18 +15,20 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._influence import lattice_velocity_induced
+from ._influence import system_velocity
 from ._jit import jit_entry
 from ._lattice import validate_lattice, validate_velocities
 from ._steady import steady_circulation
 from ._system import (
-    bound_influence_matrix,
+    bound_matrix_and_wake_wash,
+    bound_system,
+    flatten,
     lattice_data,
     loads_and_velocities,
     noncirculatory_wash,
     solve,
     unflatten,
-    wake_wash,
+    wake_system,
 )
 from ._wake import FreeWake, FrozenWake, PrescribedWake, WakeConvection, shift_rows, straight_wake
 
@@ -72,7 +74,7 @@ def _convection_velocity(wake, data, flow, t, wake_vertices_a, u_total_extra, fr
 
 @jit_entry
 def init_state(lattice, flow, dt, m_wake: int, *, lattice_velocity_a=None, t0=0.0,
-               steady: bool = False, core_radius=1e-6, chunk_size: int = 32) -> UVLMState:
+               steady: bool = False, core_radius=1e-6, chunk_size: int | None = None) -> UVLMState:
     """Initial state: a straight wake of ``m_wake`` rows convected from the trailing edge with the
     air velocity there, zero circulation (impulsive start) or, with ``steady=True``, the steady
     solution on that same wake (an equilibrium of :func:`uvlm_step` in steady flow)."""
@@ -98,7 +100,7 @@ def init_state(lattice, flow, dt, m_wake: int, *, lattice_velocity_a=None, t0=0.
 @jit_entry
 def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
               wake: WakeConvection = _PRESCRIBED, core_radius=1e-6, moment_point_a=None,
-              chunk_size: int = 32, throw: bool = True):
+              chunk_size: int | None = None, throw: bool = True):
     """One UVLM time step ``state(t) -> state(t + dt)`` and the loads at ``t + dt``.
 
     Args:
@@ -112,6 +114,8 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
             leaves bound-lattice velocities unchanged; use ~0.05-0.1 panel chords for a free
             wake, whose vertices pass close to other segments).
         moment_point_a: (3,) point for the moment (m, A); default the origin of A.
+        chunk_size: static; targets per Biot-Savart block. None (default): one dense block up
+            to ``PAIR_BUDGET`` (2^20) target-segment pairs, else chunks of that many pairs.
         throw: raise (``eqx.error_if``) on a non-finite circulation; False leaves NaNs in the
             output for vmapped sweeps.
     Returns: ``(new_state, UVLMLoads)``.
@@ -142,9 +146,8 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
     new_wv, new_wg = tuple(new_wv), tuple(new_wg)
 
     # 2. non-penetration
-    a = bound_influence_matrix(data, core_radius, chunk_size)
-    rhs = -(noncirculatory_wash(data, flow, t1)
-            + wake_wash(data, new_wv, new_wg, core_radius, chunk_size))
+    a, w_wake = bound_matrix_and_wake_wash(data, new_wv, new_wg, core_radius, chunk_size)
+    rhs = -(noncirculatory_wash(data, flow, t1) + w_wake)
     gam = unflatten(data, solve(a, rhs))
     if throw:
         gam = eqx.error_if(gam, ~jnp.all(jnp.isfinite(jnp.concatenate(
@@ -161,8 +164,11 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
         nv = w.shape[0] * w.shape[1]
         slices.append((k, k + nv))
         k += nv
-    loads, u_extra = loads_and_velocities(data, flow, t1, rho, gam, gdot, new_wv, new_wg, extra,
-                                          core_radius, mp, chunk_size)
+    sources = (bound_system(data), wake_system(data, new_wv))
+    loads, u_extra = loads_and_velocities(data, flow, t1, rho, gam, gdot,
+                                          tuple(w[0] for w in new_wg), sources,
+                                          (flatten(gam), flatten(new_wg)), extra, core_radius,
+                                          mp, chunk_size)
     wvel = _convection_velocity(wake, data, flow, t1, new_wv, u_extra, slices)
     wprev = tuple(jnp.concatenate([v[:1], u_old[:-1]], axis=0)
                   for v, u_old in zip(wvel, state.wake_velocity_a, strict=True))
@@ -173,7 +179,7 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
 @jit_entry
 def simulate(inputs, state: UVLMState, dt, n_steps: int, rho, *,
              wake: WakeConvection = _PRESCRIBED, core_radius=1e-6, moment_point_a=None,
-             chunk_size: int = 32, throw: bool = True, checkpoint: bool = False):
+             chunk_size: int | None = None, throw: bool = True, checkpoint: bool = False):
     """March :func:`uvlm_step` ``n_steps`` times with ``lax.scan`` (prescribed motion).
 
     Args:
@@ -196,12 +202,12 @@ def simulate(inputs, state: UVLMState, dt, n_steps: int, rho, *,
 
 
 def induced_velocity(points_a, lattice, state: UVLMState, *, core_radius=1e-6,
-                     chunk_size: int = 32):
+                     chunk_size: int | None = None):
     """Velocity (m/s, A) induced at ``points_a`` (P, 3) by the bound and wake vortices of a state
     on ``lattice`` (mirror images included), evaluated in blocks of ``chunk_size`` targets."""
     lattice = validate_lattice(lattice)
     data = lattice_data(lattice, validate_velocities(lattice, None))
-    grids = tuple(g.ring_vertices_a for g in data.geometry) + tuple(state.wake_vertices_a)
-    gams = tuple(state.circulation) + tuple(state.wake_circulation)
-    return lattice_velocity_induced(jnp.asarray(points_a), grids, gams, data.mirrors * 2,
-                                    core_radius, chunk_size)
+    sources = (bound_system(data), wake_system(data, state.wake_vertices_a))
+    return system_velocity(jnp.asarray(points_a), sources,
+                           (flatten(state.circulation), flatten(state.wake_circulation)),
+                           core_radius, chunk_size)
