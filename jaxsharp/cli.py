@@ -128,7 +128,7 @@ def demo_result() -> dict:
     t0 = time.perf_counter()
     _log("[1/3] Patil wing: clamped natural frequencies (32 elements)")
     out["patil_modes"] = modes_result("patil-wing", n_modes=6, n_elements=32)
-    _log("[2/3] Patil wing: large static deflection under a tip follower load")
+    _log("[2/3] Patil wing: large static deflection under a vertical dead tip load")
     model = _case("patil-wing", n_elements=32).beam
     loads = zero_loads(model)
     tip = model.n_nodes - 1

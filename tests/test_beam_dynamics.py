@@ -148,6 +148,7 @@ def test_clamped_flap_period_matches_newmark_frequency():
     assert np.abs(energy / energy[0] - 1).max() < 1e-6
 
 
+@pytest.mark.slow  # compile + run ~2-5 min on the shared 2-core machine
 def test_numerical_damping_decays_like_amplification_matrix():
     # With gamma = 1/2 + alpha, beta = (1 + alpha)^2 / 4 each step multiplies the first mode's
     # amplitude by the spectral radius of the single-DOF Newmark amplification matrix at
@@ -186,6 +187,7 @@ def free_flight_run():
     return model, sol
 
 
+@pytest.mark.slow  # compile + run ~2-5 min on the shared 2-core machine
 def test_free_flying_energy_conservation(free_flight_run):
     # Undamped average acceleration conserves energy exactly for linear systems; for this
     # nonlinear free-flying beam (spin 1.1 rad/s plus elastic vibration, 1000 steps = 10 s =
@@ -198,6 +200,7 @@ def test_free_flying_energy_conservation(free_flight_run):
     assert np.all(np.asarray(sol.stats.result) == 0)
 
 
+@pytest.mark.slow  # compile + run ~2-5 min on the shared 2-core machine
 def test_free_flying_momentum_conservation(free_flight_run):
     # No external load: p_g and h_g (about the origin of G) are constant in the continuous
     # problem. Newmark conserves them to O(dt^2): bounds 1e-3 relative (linear) and 1e-2
@@ -230,6 +233,7 @@ def test_free_fall_under_gravity():
                                sol.states.v_a[-1], [0.0, 0.0, -9.81 * t], atol=1e-9)
 
 
+@pytest.mark.slow  # compile + run ~2-5 min on the shared 2-core machine
 def test_spinning_stiff_body_conserves_angular_momentum():
     # A stiff (nearly rigid) free body with a CG offset tumbling about a non-principal axis:
     # |h| about the CG and the vector h_g are constants; O(dt^2) discretisation: bound 1e-3.
@@ -268,6 +272,7 @@ def test_jit_matches_plain_and_vmap_matches_loop():
     np.testing.assert_allclose(batched[0], plain, rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.slow  # compile + run ~2-5 min on the shared 2-core machine
 def test_gradient_through_simulate_matches_finite_differences():
     # Scalar of the history: sum of squared tip deflection over 6 steps, as a function of a
     # follower tip load, the stiffness scale and the initial spin. Forward (jvp) and reverse

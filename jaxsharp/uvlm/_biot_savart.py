@@ -78,3 +78,43 @@ def segment_velocity(point, start, end, core_radius=1e-6):
 def unit_vectors(r):
     """Unit vectors of ``(..., 3)`` with zero (and finite gradients) at zero length."""
     return _unit_and_norm(r)
+
+
+def segment_velocity_pairs(points, start, end, core_radius):
+    """Velocity components per unit circulation of every segment at every point.
+
+    The same regularised law as :func:`segment_velocity_from_relative`, written per component
+    on ``(T, S)`` arrays (fast, vectorised along the segments) with ``r0 . (e1 - e2)`` evaluated
+    as ``r0 . r1 / |r1| - r0 . r2 / |r2|``.
+
+    Args:
+        points: ``(T, 3)`` targets (m). start, end: ``(S, 3)`` segment ends (m).
+    Returns: ``(u_x, u_y, u_z)``, each ``(T, S)`` (m/s per m^2/s of circulation).
+    """
+    p = [points[:, k:k + 1] for k in range(3)]
+    a = [start[None, :, k] for k in range(3)]
+    b = [end[None, :, k] for k in range(3)]
+    r1 = [p[k] - a[k] for k in range(3)]
+    r2 = [p[k] - b[k] for k in range(3)]
+    r0 = [b[k] - a[k] for k in range(3)]
+
+    def inv_norm(r):
+        sq = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+        ok = sq > _TINY
+        return jnp.where(ok, 1.0 / jnp.sqrt(jnp.where(ok, sq, 1.0)), 0.0)
+
+    dot = ((r0[0] * r1[0] + r0[1] * r1[1] + r0[2] * r1[2]) * inv_norm(r1)
+           - (r0[0] * r2[0] + r0[1] * r2[1] + r0[2] * r2[2]) * inv_norm(r2))
+    c = (r1[1] * r2[2] - r1[2] * r2[1], r1[2] * r2[0] - r1[0] * r2[2],
+         r1[0] * r2[1] - r1[1] * r2[0])
+    c2 = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+    l2 = r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2]
+    ok = l2 > _TINY
+    l2s = jnp.where(ok, l2, 1.0)
+    on_axis = c2 <= _ON_AXIS * l2s * l2s
+    ok = ok & ~on_axis
+    c2s = jnp.where(on_axis, l2s * l2s, c2)
+    rc2 = core_radius * core_radius
+    den = jnp.sqrt(rc2 * rc2 * l2s * l2s + c2s * c2s)
+    scale = jnp.where(ok, _INV_4PI * dot / den, 0.0)
+    return c[0] * scale, c[1] * scale, c[2] * scale

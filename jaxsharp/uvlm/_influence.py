@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._biot_savart import segment_velocity_from_relative, unit_vectors
+from ._biot_savart import segment_velocity_pairs
 
 _REFLECT = jnp.array([1.0, -1.0, 1.0])
 PAIR_BUDGET = 2**20  # target-segment pairs evaluated in one block before chunking the targets
@@ -140,23 +140,14 @@ def map_targets(fn, targets, chunk):
     return jax.tree_util.tree_map(lambda o: o.reshape((n * chunk,) + o.shape[2:])[:t], out)
 
 
-def pair_velocity(points, start, end, core_radius):
-    """Velocities (T, S, 3) per unit strength of segments ``start -> end`` (S, 3) at points
-    (T, 3)."""
-    r1 = points[:, None, :] - start[None]
-    r2 = points[:, None, :] - end[None]
-    return segment_velocity_from_relative(r1, r2, unit_vectors(r1), unit_vectors(r2),
-                                          (end - start)[None], core_radius)
-
-
 def segments_velocity(points, start, end, strength, core_radius, chunk_size=None):
     """Velocity (T, 3) at ``points`` (T, 3) of segments (S, 3) with strengths (S,)."""
     if start.shape[0] == 0:
         return jnp.zeros_like(points)
 
     def fn(p):
-        return jnp.sum(pair_velocity(p, start, end, core_radius) * strength[None, :, None],
-                       axis=1)
+        u = segment_velocity_pairs(p, start, end, core_radius)
+        return jnp.stack([jnp.sum(uk * strength[None], axis=1) for uk in u], axis=-1)
 
     return map_targets(fn, (points,), chunk_for(points.shape[0], start.shape[0], chunk_size))
 
@@ -188,7 +179,8 @@ def normal_influence(points, normals, unknown, core_radius, chunk_size=None, kno
     su = unknown.size
 
     def fn(p, nrm):
-        w = jnp.sum(pair_velocity(p, start, end, core_radius) * nrm[:, None, :], axis=-1)
+        u = segment_velocity_pairs(p, start, end, core_radius)
+        w = u[0] * nrm[:, 0:1] + u[1] * nrm[:, 1:2] + u[2] * nrm[:, 2:3]
         a = _columns(w[:, :su], unknown)
         wash = w[:, su:] @ known_strength if sk else jnp.zeros(p.shape[0], p.dtype)
         return a, wash

@@ -1,0 +1,41 @@
+"""The command line: stable JSON keys (DESIGN.md §10), tables, clear errors."""
+
+import json
+
+import pytest
+
+from jaxsharp.cli import main
+
+
+def _json(capsys, argv):
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_cases_lists_builtins(capsys):
+    out = _json(capsys, ["cases", "--json"])
+    assert {"hale", "hale-rigid", "patil-wing", "goland-wing"} <= set(out)
+
+
+def test_modes_json_patil(capsys):
+    out = _json(capsys, ["modes", "patil-wing", "--n-modes", "5", "--json"])
+    omega = out["omega_rad_s"]
+    assert len(omega) == 5 and len(out["labels"]) == 5
+    # first flap frequency of the Patil wing: 2.243 rad/s (REFERENCES.md), 1 %
+    assert omega[0] == pytest.approx(2.243, rel=0.01)
+    assert out["labels"][0].startswith("flap")
+
+
+def test_aero_json_keys_and_lift(capsys):
+    out = _json(capsys, ["aero", "patil-wing", "--alpha-deg", "2", "--json"])
+    assert {"cl", "cdi", "lift_n", "surfaces"} <= set(out)
+    # lift = cl q S (per-surface values sum to the total)
+    q = 0.5 * out["rho_kg_m3"] * out["u_inf_m_s"] ** 2
+    assert out["lift_n"] == pytest.approx(out["cl"] * q * out["reference_area_m2"], rel=1e-12)
+    assert sum(s["lift_n"] for s in out["surfaces"].values()) == pytest.approx(out["lift_n"])
+    assert 0.15 < out["cl"] < 0.25  # CL_alpha of an AR-32 wing ~ 5.7/rad at 2 deg
+
+
+def test_unknown_case_is_a_clear_error():
+    with pytest.raises(SystemExit, match="unknown case 'nope'"):
+        main(["modes", "nope"])
