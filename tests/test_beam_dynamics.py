@@ -20,6 +20,12 @@ from jaxsharp.beam import _dynamics as bd
 from jaxsharp.beam import _model as bm
 from jaxsharp.beam._energy import mass_matrix, tangent_stiffness
 
+# The whole module is excluded from the default run for now: every test compiles the Newmark
+# Newton Jacobian built by nested AD (coloured jvps + rigid vjps), 1-4 minutes each on 2 cores,
+# which would take the default suite far past its budget. Tracked in issue 2 (element-wise
+# dynamic tangent); run with `pytest -m slow tests/test_beam_dynamics.py`.
+pytestmark = pytest.mark.slow
+
 
 def free_beam(n_elements=4, ea=1e5, lumped=False):
     """A free 2 m beam along y_a, centred on the origin (node n/2 is the reference node)."""
