@@ -83,14 +83,13 @@ def aero_result(name: str, alpha_deg: float, u_inf: float | None = None) -> dict
     """Steady rigid aerodynamics (VLM, horseshoe wakes) of a built-in case at ``alpha_deg``."""
     import jax.numpy as jnp
 
+    from .beam import reference_state
     from .coupled import lattice
     from .uvlm import steady_aero
 
     model = _case(name)
     speed = 30.0 if u_inf is None else float(u_inf)
-    q0 = jnp.concatenate([model.beam.node_positions_a, jnp.zeros_like(model.beam.node_positions_a)],
-                         axis=1)
-    surfaces, _ = lattice(model, q0)
+    surfaces, _ = lattice(model, reference_state(model.beam))
     res = steady_aero(surfaces, jnp.asarray(speed), jnp.deg2rad(jnp.asarray(alpha_deg)),
                       model.rho, core_radius=model.core_radius)
     names = [s.name for s in surfaces]
