@@ -162,3 +162,21 @@ def test_influence_matrices_ad_vs_fd():
     g = jax.jit(jax.grad(scal))(s.vertices_a)
     _, jv = jax.jvp(scal, (s.vertices_a,), (t,))
     np.testing.assert_allclose(float(jnp.sum(g * t)), float(jv), rtol=1e-10)
+
+
+def test_pairs_kernel_equals_single_segment_kernel():
+    """The per-component (T, S) kernel used by the influence blocks equals the broadcasting
+    single-segment kernel tested above against the closed form (incl. on-axis targets)."""
+    from jaxsharp.uvlm._biot_savart import segment_velocity_pairs
+
+    key = jax.random.PRNGKey(11)
+    k1, k2, k3 = jax.random.split(key, 3)
+    points = jax.random.normal(k1, (7, 3))
+    start = jax.random.normal(k2, (5, 3))
+    end = jax.random.normal(k3, (5, 3))
+    points = points.at[0].set(0.5 * (start[0] + end[0]))  # a target on a segment (zero)
+    ux, uy, uz = segment_velocity_pairs(points, start, end, 1e-3)
+    pairs = jnp.stack([ux, uy, uz], -1)
+    single = uvlm.segment_velocity(points[:, None], start[None], end[None], 1e-3)
+    np.testing.assert_allclose(pairs, single, rtol=1e-12, atol=1e-14)
+    assert float(jnp.max(jnp.abs(pairs[0, 0]))) == 0.0
