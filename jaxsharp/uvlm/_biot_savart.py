@@ -37,42 +37,15 @@ def _unit_and_norm(r):
     return jnp.where(ok, r / nrm, 0.0)
 
 
-def segment_velocity_from_relative(r1, r2, e1, e2, r0, core_radius):
-    """Velocity per unit circulation from precomputed relative vectors (broadcasting).
-
-    Args:
-        r1, r2: ``(..., 3)`` target minus start / end point (m). e1, e2: their unit vectors
-            (zero where the target sits on the end point).
-        r0: ``(..., 3)`` segment vector ``b - a`` (m). core_radius: Vatistas core radius (m) > 0.
-    Returns: ``(..., 3)`` velocity (m/s per m^2/s of circulation).
-    """
-    c = jnp.cross(r1, r2)
-    c2 = jnp.sum(c * c, axis=-1)
-    l2 = jnp.sum(r0 * r0, axis=-1)
-    ok = l2 > _TINY
-    l2s = jnp.where(ok, l2, 1.0)
-    # a target on the segment's own line (h < 1e-10 |r0|: its own midpoint, a coincident
-    # segment) gets exactly zero; otherwise round-off in h ~ 1e-16 would be amplified by 1/rc^2
-    on_axis = c2 <= _ON_AXIS * l2s * l2s
-    ok = ok & ~on_axis
-    c2s = jnp.where(on_axis, l2s * l2s, c2)
-    rc2 = core_radius * core_radius
-    den = jnp.sqrt(rc2 * rc2 * l2s * l2s + c2s * c2s)
-    dot = jnp.sum(r0 * (e1 - e2), axis=-1)
-    scale = jnp.where(ok, _INV_4PI * dot / den, 0.0)
-    return c * scale[..., None]
-
-
 def segment_velocity(point, start, end, core_radius=1e-6):
     """Velocity (m/s) induced at ``point`` by a unit-circulation segment ``start -> end``.
 
     All arguments broadcast over leading axes: ``(..., 3)`` points and segment ends in the same
     frame (m); the result is in that frame. Right-handed about ``end - start``.
     """
-    r1 = point - start
-    r2 = point - end
-    return segment_velocity_from_relative(r1, r2, _unit_and_norm(r1), _unit_and_norm(r2),
-                                          end - start, core_radius)
+    u = _kernel([point[..., c] for c in range(3)], [start[..., c] for c in range(3)],
+                [end[..., c] for c in range(3)], core_radius)
+    return jnp.stack(u, axis=-1)
 
 
 def unit_vectors(r):
@@ -83,7 +56,7 @@ def unit_vectors(r):
 def segment_velocity_pairs(points, start, end, core_radius):
     """Velocity components per unit circulation of every segment at every point.
 
-    The same regularised law as :func:`segment_velocity_from_relative`, written per component
+    The same regularised law as :func:`segment_velocity`, written per component
     on ``(T, S)`` arrays (fast, vectorised along the segments) with ``r0 . (e1 - e2)`` evaluated
     as ``r0 . r1 / |r1| - r0 . r2 / |r2|``.
 
@@ -94,6 +67,11 @@ def segment_velocity_pairs(points, start, end, core_radius):
     p = [points[:, k:k + 1] for k in range(3)]
     a = [start[None, :, k] for k in range(3)]
     b = [end[None, :, k] for k in range(3)]
+    return _kernel(p, a, b, core_radius)
+
+
+def _kernel(p, a, b, core_radius):
+    """The regularised law on broadcasting component lists ``p, a, b`` (3 arrays each)."""
     r1 = [p[k] - a[k] for k in range(3)]
     r2 = [p[k] - b[k] for k in range(3)]
     r0 = [b[k] - a[k] for k in range(3)]
