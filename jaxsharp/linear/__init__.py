@@ -1,0 +1,35 @@
+"""Linearization of any discrete step with jax, descriptor state spaces, stability and flutter.
+
+``linearize`` (implicit step ``R(x_next, x, u) = 0``) and ``linearize_step`` (explicit
+``x+ = f(x, u)``) give a :class:`DescriptorStateSpace` ``E x+ = A x + B u, y = C x + D u`` by
+``jax.jacfwd``; ``tangent``/``tangent_step`` give the matrix-free :class:`TangentSystem` (the
+``jax.linearize`` tangent map of the step). ``eigen`` computes discrete and continuous
+eigenvalues (dense QZ after exact elimination of constraint rows, or shift-invert Arnoldi),
+``flight_mode_labels`` names them, ``eigen_sweep``/``find_crossings``/``flutter_speed`` give
+flutter and divergence, the flutter speed being differentiable.
+"""
+
+from ._eigen import Eigen as Eigen
+from ._eigen import FlightModeGroups as FlightModeGroups
+from ._eigen import discrete_eigenvalues as discrete_eigenvalues
+from ._eigen import eigen as eigen
+from ._eigen import flight_mode_labels as flight_mode_labels
+from ._eigen import left_right_vectors as left_right_vectors
+from ._eigen import reduce_pencil as reduce_pencil
+from ._eigen import to_continuous as to_continuous
+from ._flutter import EigenSweep as EigenSweep
+from ._flutter import FlutterPoint as FlutterPoint
+from ._flutter import FlutterResult as FlutterResult
+from ._flutter import eigen_sweep as eigen_sweep
+from ._flutter import find_crossings as find_crossings
+from ._flutter import flutter_speed as flutter_speed
+from ._linearize import TangentSystem as TangentSystem
+from ._linearize import linearize as linearize
+from ._linearize import linearize_step as linearize_step
+from ._linearize import tangent as tangent
+from ._linearize import tangent_step as tangent_step
+from ._names import Layout as Layout
+from ._names import make_layout as make_layout
+from ._statespace import DescriptorStateSpace as DescriptorStateSpace
+from ._statespace import LinearResponse as LinearResponse
+from ._statespace import from_matrices as from_matrices
