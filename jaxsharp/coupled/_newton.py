@@ -19,14 +19,28 @@ import lineax as lx
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
+NEWTON_SUCCESS = 0
+"""``NewtonSolution.result``: converged."""
+NEWTON_MAX_STEPS_REACHED = 1
+"""``NewtonSolution.result``: a load step did not converge within ``max_steps`` iterations."""
+NEWTON_NONFINITE = 2
+"""``NewtonSolution.result``: the iterates became non-finite (diverged)."""
+
 
 class NewtonSolution(eqx.Module):
-    """Root ``x``, max-norm of the residual there, iterations used and convergence flag."""
+    """Root ``x``, max-norm of the residual, iterations used, convergence flag, result code.
+
+    ``residual_norm`` is at ``x`` for the dense and Krylov steps; for the quasi-Newton step it
+    is at the last iterate before the final (converged, tiny) update (the caller usually
+    evaluates its own outputs at ``x`` anyway). ``result``: ``NEWTON_SUCCESS`` (0),
+    ``NEWTON_MAX_STEPS_REACHED`` (1) or ``NEWTON_NONFINITE`` (2).
+    """
 
     x: Float[Array, " n"]
     residual_norm: Float[Array, ""]
     n_steps: Int[Array, ""]
     converged: Bool[Array, ""]
+    result: Int[Array, ""]
 
 
 class _Config(eqx.Module):
@@ -38,20 +52,30 @@ class _Config(eqx.Module):
     max_step_norm: float | None = eqx.field(static=True)
     n_load_steps: int = eqx.field(static=True)
     preconditioner: Callable | None = eqx.field(static=True)
+    approx_jacobian: Callable | None = eqx.field(static=True)
+    ift_rtol: float = eqx.field(static=True)
 
 
-def _newton(x_start, args, lam, cfg):
+def _newton(x_start, lu_start, args, lam, cfg):
+    """Newton iterations at load factor ``lam`` from ``x_start``: (x, lu, (its, done, finite,
+    last residual norm)); ``lu`` are the LU factors of the last quasi-Newton ``P`` (None for the
+    other steps)."""
+
     def cond(c):
-        _, it, done, finite = c
+        _, _, it, done, finite, _ = c
         return (~done) & finite & (it < cfg.max_steps)
 
     def body(c):
-        x, it, _, _ = c
-        r = cfg.residual(x, args, lam)
-        if cfg.preconditioner is None:
+        x, lu, it, _, _, _ = c
+        if cfg.approx_jacobian is not None:
+            r, lu = cfg.approx_jacobian(x, args, lam)
+            dx = jax.scipy.linalg.lu_solve(lu, -r)
+        elif cfg.preconditioner is None:
+            r = cfg.residual(x, args, lam)
             jac = jax.jacfwd(cfg.residual)(x, args, lam)
             dx = lx.linear_solve(lx.MatrixLinearOperator(jac), -r, lx.LU(), throw=False).value
         else:
+            r = cfg.residual(x, args, lam)
             dx = _krylov_step(x, r, args, lam, cfg)
         if cfg.max_step_norm is not None:  # damping of huge first steps (divergent flutter etc.)
             big = jnp.max(jnp.abs(dx))
@@ -61,11 +85,12 @@ def _newton(x_start, args, lam, cfg):
             x_new = cfg.project(x_new, args)
         finite = jnp.all(jnp.isfinite(x_new))
         small = jnp.max(jnp.abs(dx)) <= cfg.atol + cfg.rtol * jnp.max(jnp.abs(x_new))
-        return x_new, it + 1, small & finite, finite
+        return x_new, lu, it + 1, small & finite, finite, jnp.max(jnp.abs(r))
 
-    init = (x_start, jnp.array(0), jnp.array(False), jnp.all(jnp.isfinite(x_start)))
-    x, it, done, finite = jax.lax.while_loop(cond, body, init)
-    return x, (it, done & finite)
+    init = (x_start, lu_start, jnp.array(0), jnp.array(False), jnp.all(jnp.isfinite(x_start)),
+            jnp.asarray(jnp.inf, x_start.dtype))
+    x, lu, it, done, finite, rnorm = jax.lax.while_loop(cond, body, init)
+    return x, lu, (it, done & finite, finite, rnorm)
 
 
 def _krylov_step(x, r, args, lam, cfg):
@@ -84,23 +109,42 @@ def _krylov_step(x, r, args, lam, cfg):
     return apply_p(sol.value)
 
 
+def _lu_placeholder(x0, args, cfg):
+    """Zero LU factors of the quasi-Newton ``P`` (shape and dtype only), or None."""
+    if cfg.approx_jacobian is None:
+        return None
+    shapes = jax.eval_shape(cfg.approx_jacobian, x0, args, jnp.asarray(1.0, x0.dtype))[1]
+    return jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
+
+
 def _primal(inputs):
     x0, args, cfg = inputs
     lams = jnp.arange(1, cfg.n_load_steps + 1, dtype=x0.dtype) / cfg.n_load_steps
-    x, (its, oks) = jax.lax.scan(lambda x, lam: _newton(x, args, lam, cfg), x0, lams)
-    return x, (jnp.sum(its), jnp.all(oks))
+
+    def load_step(carry, lam):
+        x, lu = carry
+        x, lu, stats = _newton(x, lu, args, lam, cfg)
+        return (x, lu), stats
+
+    (x, lu), (its, oks, finite, rnorm) = jax.lax.scan(
+        load_step, (x0, _lu_placeholder(x0, args, cfg)), lams)
+    return x, (jnp.sum(its), jnp.all(oks), jnp.all(finite), rnorm[-1], lu)
 
 
 def _rewrite(x, aux, inputs):
-    del aux
     _, args, cfg = inputs
-    return cfg.residual(x, args, jnp.asarray(1.0, x.dtype))
+    r = cfg.residual(x, args, jnp.asarray(1.0, x.dtype))
+    if cfg.approx_jacobian is None:
+        return r
+    return jax.scipy.linalg.lu_solve(aux[-1], r)  # same root; Jacobian P^-1 J there
 
 
 def newton_solve(residual: Callable, x0, args, *, max_steps: int = 30, atol: float = 1e-8,
                  rtol: float = 1e-10, project: Callable | None = None,
                  max_step_norm: float | None = None, n_load_steps: int = 1,
-                 preconditioner: Callable | None = None) -> NewtonSolution:
+                 preconditioner: Callable | None = None,
+                 approx_jacobian: Callable | None = None,
+                 ift_rtol: float = 1e-10) -> NewtonSolution:
     """Solve ``residual(x, args, 1.0) = 0`` from ``x0``; differentiable in ``args`` (IFT).
 
     ``residual(x, args, lam)`` takes a continuation factor ``lam`` (the load factor): Newton
@@ -109,8 +153,11 @@ def newton_solve(residual: Callable, x0, args, *, max_steps: int = 30, atol: flo
     functions. With ``preconditioner(x, args, lam, jvp_fn) -> (n, n)`` (an approximate
     Jacobian, e.g. the structural tangent; ``jvp_fn`` is the exact linearized residual at x)
     each Newton step is solved by GMRES on the exact matrix-free Jacobian, right-preconditioned
-    by the LU factors of the approximation (Newton-Krylov); otherwise the dense ``jax.jacfwd``
-    Jacobian is LU-solved.
+    by the LU factors of the approximation (Newton-Krylov). With
+    ``approx_jacobian(x, args, lam) -> (residual (n,), lu_factor(P))`` (the exact residual and
+    the LU factors of an approximate Jacobian ``P``) each step is ``dx = -P^-1 r`` (quasi-Newton),
+    and derivatives come from GMRES (relative tolerance ``ift_rtol``) on the exact Jacobian
+    preconditioned by ``P``. Otherwise the dense ``jax.jacfwd`` Jacobian is LU-solved.
     Convergence when
     the Newton step satisfies ``max|dx| <= atol + rtol max|x|``. The caller decides whether
     non-convergence raises (see ``converged`` and ``residual_norm``).
@@ -118,10 +165,21 @@ def newton_solve(residual: Callable, x0, args, *, max_steps: int = 30, atol: flo
     if int(n_load_steps) < 1 or int(max_steps) < 1:
         raise ValueError(f"newton_solve: n_load_steps ({n_load_steps}) and max_steps "
                          f"({max_steps}) must be positive integers.")
+    if preconditioner is not None and approx_jacobian is not None:
+        raise ValueError("newton_solve: give either preconditioner (Newton-Krylov) or "
+                         "approx_jacobian (quasi-Newton), not both.")
     cfg = _Config(residual, project, int(max_steps), float(atol), float(rtol), max_step_norm,
-                  int(n_load_steps), preconditioner)
+                  int(n_load_steps), preconditioner, approx_jacobian, float(ift_rtol))
     x0 = jax.lax.stop_gradient(jnp.asarray(x0, jnp.float64))
-    x, (n_steps, converged) = optx.internal.implicit_jvp(_primal, _rewrite, (x0, args, cfg),
-                                                         frozenset(), lx.LU())
-    res = cfg.residual(jax.lax.stop_gradient(x), jax.lax.stop_gradient(args), 1.0)
-    return NewtonSolution(x, jnp.max(jnp.abs(res)), n_steps, converged)
+    if approx_jacobian is None:
+        solver = lx.LU()
+    else:  # P^-1 J is close to the identity: a few GMRES iterations
+        solver = lx.GMRES(rtol=cfg.ift_rtol, atol=1e-14, restart=40, max_steps=200)
+    x, (n_steps, converged, finite, rnorm, _) = optx.internal.implicit_jvp(
+        _primal, _rewrite, (x0, args, cfg), frozenset(), solver)
+    if approx_jacobian is None:
+        rnorm = jnp.max(jnp.abs(cfg.residual(jax.lax.stop_gradient(x),
+                                             jax.lax.stop_gradient(args), 1.0)))
+    result = jnp.where(converged, NEWTON_SUCCESS,
+                       jnp.where(finite, NEWTON_MAX_STEPS_REACHED, NEWTON_NONFINITE))
+    return NewtonSolution(x, rnorm, n_steps, converged, result.astype(jnp.int32))

@@ -155,7 +155,15 @@ def static_aeroelastic(model: AeroelasticModel, u_inf, alpha, *, controls=None, 
 
 class TrimSolution(eqx.Module):
     """Trimmed level flight: state ``q`` (n, 6), ``alpha`` (rad, = pitch), ``elevator`` (rad),
-    ``thrust`` (N per propeller), ``controls`` (c,) rad, the aerodynamic loads, diagnostics."""
+    ``thrust`` (N per propeller), ``controls`` (c,) rad, the aerodynamic loads, diagnostics.
+
+    ``balance`` (3,): the longitudinal balance residual ``(F_x (N), F_z (N), M_y (N m))`` of all
+    external loads (aerodynamic, thrust, gravity) in A about the origin of A, with the sign of
+    :func:`rigid_body_resultant` of the structural residual (zero at trim).
+    ``residual_norm``: max-norm of the whole trim residual (structural equilibrium in N, N m
+    and the balance) at the returned state. ``result``: ``NEWTON_SUCCESS`` (0),
+    ``NEWTON_MAX_STEPS_REACHED`` (1) or ``NEWTON_NONFINITE`` (2).
+    """
 
     q: Float[Array, "n 6"]
     alpha: Float[Array, ""]
@@ -168,6 +176,8 @@ class TrimSolution(eqx.Module):
     residual_norm: Float[Array, ""]
     n_steps: Int[Array, ""]
     converged: Bool[Array, ""]
+    balance: Float[Array, "3"]
+    result: Int[Array, ""]
 
 
 def _trim_unpack(x, args):
@@ -180,20 +190,73 @@ def _trim_unpack(x, args):
     return q, alpha, elevator, thrust, controls
 
 
-def _trim_residual(x, args, lam):
+def _trim_aero(x, args):
+    """Nodal aerodynamic loads (n, 6) in A at the trim unknowns ``x`` (the only UVLM call)."""
     model, u_inf = args
-    q, alpha, _, thrust, controls = _trim_unpack(x, args)
-    r = _full_residual(model, q, freestream_a(u_inf, alpha), controls,
-                       thrust * jnp.ones(model.n_thrust), gravity_in_a(model.gravity, alpha),
-                       lam)
+    q, alpha, _, _, controls = _trim_unpack(x, args)
+    return steady_loads(model, q, freestream_a(u_inf, alpha), controls)[0]
+
+
+def _trim_residual_given_aero(x, aero, args, lam):
+    """(trim residual (n,), BeamLoads, q) with the aerodynamic nodal loads ``aero`` given."""
+    model, _ = args
+    q, alpha, _, thrust, _ = _trim_unpack(x, args)
+    loads = structural_loads(model, aero, thrust * jnp.ones(model.n_thrust),
+                             gravity_in_a(model.gravity, alpha)).scale(lam)
+    r = static_residual(model.beam, loads, q)
     balance = rigid_body_resultant(model, q, r)  # = -(total external load); internal cancels
-    return jnp.concatenate([to_free(model.beam, r), balance[np.array([0, 2, 4])]])
+    return jnp.concatenate([to_free(model.beam, r), balance[_BALANCE]]), loads, q
+
+
+_BALANCE = np.array([0, 2, 4])  # F_x, F_z, M_y: the longitudinal balance of level flight
+# finite-difference steps of the trim columns of the quasi-Newton Jacobian (alpha and elevator
+# in rad, thrust relative); they only shape the approximate Jacobian, never a result
+_FD_STEP = np.array([1e-6, 1e-6, 1e-6])
+
+
+def _trim_residual(x, args, lam):
+    return _trim_residual_given_aero(x, _trim_aero(x, args), args, lam)[0]
+
+
+def _trim_approx_jacobian(x, args, lam):
+    """Exact trim residual and the LU factors of a cheap approximation ``P`` of its Jacobian.
+
+    ``P`` has (i) the structural tangent with the aerodynamic loads frozen at ``x`` (exact but
+    for the aerodynamic stiffness, element-wise assembled), (ii) the columns of AoA, elevator
+    and thrust by forward differences of the residual (one batched UVLM evaluation of 3
+    states; the internal forces cancel exactly), and (iii) the balance rows of the frozen-aero
+    tangent (the rigid-body resultant of each tangent column). Only the aerodynamic stiffness
+    d(aero loads)/dq is missing, so the quasi-Newton iteration contracts at the rate
+    ``|I - P^-1 J|`` (about 0.07 per iteration on the hale at 30 m/s) while the UVLM is never
+    differentiated (fast compilation and run).
+    """
+    model, _ = args
+    n = x.shape[0]
+    n_free = n - 3
+    h = jnp.asarray(_FD_STEP) * jnp.stack([1.0, 1.0, jnp.maximum(1.0, jnp.abs(x[-1]))])
+    shifts = jnp.zeros((3, n), x.dtype).at[:, n_free:].set(jnp.diag(h))
+    x_aero = jnp.concatenate([x[None], x[None] + shifts[:2]])  # thrust does not change aero
+    aero = jax.vmap(_trim_aero, (0, None))(x_aero, args)
+    xs = jnp.concatenate([x[None], x[None] + shifts])
+    aeros = jnp.concatenate([aero, aero[:1]])
+    rs = jax.vmap(lambda x_, a_: _trim_residual_given_aero(x_, a_, args, lam)[0])(xs, aeros)
+    r = rs[0]
+    cols = ((rs[1:] - r[None]) / h[:, None]).T  # (n, 3)
+    _, loads, q = _trim_residual_given_aero(x, aero[0], args, lam)
+    free = free_dofs(model.beam)
+    k = tangent_stiffness(model.beam, loads, q)[:, free]  # (6 n_nodes, n_free)
+    rows = jax.vmap(lambda col: rigid_body_resultant(model, q, col.reshape(-1, 6)),
+                    in_axes=1)(k)[:, _BALANCE].T  # (3, n_free)
+    p = jnp.zeros((n, n), x.dtype).at[:n_free, :n_free].set(k[free])
+    p = p.at[n_free:, :n_free].set(rows).at[:, n_free:].set(cols)
+    return r, jax.scipy.linalg.lu_factor(p)
 
 
 def _trim_preconditioner(x, args, lam, jvp_fn):
-    """Block upper-triangular approximation of the trim Jacobian: the structural tangent, the
-    exact columns of the trim unknowns (AoA, elevator, thrust: 3 jvps of the linearization) and
-    zero for the (aeroelastic) dependence of the balance on the deformation."""
+    """Newton-Krylov baseline (``krylov=True``): block upper-triangular approximation of the
+    trim Jacobian: the structural tangent, the exact columns of the trim unknowns (AoA,
+    elevator, thrust: 3 jvps of the linearization) and zero for the (aeroelastic) dependence of
+    the balance on the deformation."""
     model, u_inf = args
     q, alpha, _, thrust, controls = _trim_unpack(x, args)
     n_free = x.shape[0] - 3
@@ -206,15 +269,28 @@ def _trim_preconditioner(x, args, lam, jvp_fn):
     return jac.at[:, n_free:].set(cols)
 
 
+def _report_failure(residual_norm, result):
+    jax.debug.print("trim: Newton did not converge: result {r} (1: max_steps reached, "
+                    "2: non-finite), residual max-norm {n:.3e}", r=result, n=residual_norm)
+
+
 @eqx.filter_jit
 def trim(model: AeroelasticModel, u_inf, *, alpha0=0.05, elevator0=0.0, thrust0=None,
-         q0=None, max_steps: int = 40, n_load_steps: int = 4, throw: bool = True
-         ) -> TrimSolution:
-    """Trim a free-flying model in steady level flight at ``u_inf`` (m/s): Newton with the exact
-    jax Jacobian on the structural equilibrium plus longitudinal force and pitching-moment
-    balance. Unknowns: nodal DOFs, AoA, elevator, thrust per propeller (equal on all).
-    Differentiable in every array leaf of the model and ``u_inf`` (implicit function theorem).
-    Raises (``throw``) with the residual when it does not converge.
+         q0=None, max_steps: int = 40, n_load_steps: int = 1, throw: bool = True,
+         krylov: bool = False) -> TrimSolution:
+    """Trim a free-flying model in steady level flight at ``u_inf`` (m/s).
+
+    One Newton system for the structural equilibrium plus the longitudinal force and
+    pitching-moment balance. Unknowns: nodal DOFs, AoA, elevator, thrust per propeller (equal on
+    all). The residual is exact; the steps are quasi-Newton with the structural tangent, exact
+    trim-variable columns (forward differences) and frozen-aero balance rows (see
+    ``_trim_approx_jacobian``), so the UVLM is never differentiated in the solve. ``krylov``
+    (static): the previous Newton-Krylov solver (GMRES on the exact Jacobian), kept as a
+    baseline; it compiles and runs several times slower.
+    Differentiable in every array leaf of the model and ``u_inf`` by the implicit function
+    theorem (GMRES on exact Jacobian-vector products, preconditioned by the approximation).
+    Non-convergence (``result`` 1 or 2, ``residual_norm``) raises when ``throw`` (the residual
+    is printed to stdout first); with ``throw=False`` inspect ``converged`` and ``result``.
     """
     if not model.free_flying:
         raise ValueError("trim needs a free-flying model (AeroelasticModel(free_flying=True)).")
@@ -229,18 +305,78 @@ def trim(model: AeroelasticModel, u_inf, *, alpha0=0.05, elevator0=0.0, thrust0=
                           jnp.stack([jnp.asarray(alpha0, jnp.float64),
                                      jnp.asarray(elevator0, jnp.float64),
                                      jnp.asarray(thrust0, jnp.float64)])])
-    sol = newton_solve(_trim_residual, x0, (model, u_inf), max_steps=max_steps,
-                       project=_project, n_load_steps=n_load_steps,
-                       preconditioner=_trim_preconditioner)
-    q, alpha, elevator, thrust, controls = _trim_unpack(sol.x, (model, u_inf))
+    args = (model, u_inf)
+    if krylov:
+        sol = newton_solve(_trim_residual, x0, args, max_steps=max_steps, project=_project,
+                           n_load_steps=n_load_steps, preconditioner=_trim_preconditioner)
+    else:
+        sol = newton_solve(_trim_residual, x0, args, max_steps=max_steps, project=_project,
+                           n_load_steps=n_load_steps, approx_jacobian=_trim_approx_jacobian)
+    q, alpha, elevator, thrust, controls = _trim_unpack(sol.x, args)
+    u_inf_a = freestream_a(u_inf, alpha)
+    aero, loads = steady_loads(model, q, u_inf_a, controls)
+    res = _trim_residual_given_aero(jax.lax.stop_gradient(sol.x), jax.lax.stop_gradient(aero),
+                                    jax.lax.stop_gradient(args), 1.0)[0]
+    residual_norm = jnp.max(jnp.abs(res))
+    balance = _trim_residual_given_aero(sol.x, aero, args, 1.0)[0][-3:]
     if throw:
-        q = eqx.error_if(q, ~sol.converged, "trim: Newton did not converge; inspect with "
-                         "throw=False (residual_norm), or start from a better alpha0/thrust0.")
-    aero, loads = steady_loads(model, q, freestream_a(u_inf, alpha), controls)
+        jax.lax.cond(sol.converged, lambda: None,
+                     lambda: _report_failure(residual_norm, sol.result))
+        q = eqx.error_if(q, ~sol.converged, "trim: Newton did not converge (the residual "
+                         "max-norm and result code are printed above); inspect with "
+                         "throw=False (residual_norm, result), or start from a better "
+                         "alpha0/thrust0, raise max_steps or n_load_steps.")
     e_l = jnp.stack([-jnp.sin(alpha), 0.0, jnp.cos(alpha)])
     e_d = jnp.stack([jnp.cos(alpha), 0.0, jnp.sin(alpha)])
     return TrimSolution(q, alpha, elevator, thrust, controls, aero, loads.force_a @ e_l,
-                        loads.force_a @ e_d, sol.residual_norm, sol.n_steps, sol.converged)
+                        loads.force_a @ e_d, residual_norm, sol.n_steps, sol.converged,
+                        balance, sol.result)
+
+
+class WingSummary(eqx.Module):
+    """Static outputs of the starboard half of the lifting surface named ``"wing"``, in A.
+
+    ``tip_deflection`` (m): vertical (z_a) displacement of the starboard tip node from its
+    reference (undeformed, dihedral included) position; ``tip_height`` (m): z_a of the tip
+    above the root; ``inward_tip_displacement`` (m): reference minus deformed y_a of the tip;
+    ``tip_position_a`` (3,) m; ``root_moment_a`` (3,) N m: moment about the wing root (the origin
+    of A) of all external loads (aerodynamic, thrust, gravity) on the starboard wing nodes,
+    i.e. the internal load the root carries (exactly, for the discretised structure);
+    ``root_bending_moment`` (N m): its x_a component (flap bending, tip up positive).
+    """
+
+    tip_deflection: Float[Array, ""]
+    tip_height: Float[Array, ""]
+    inward_tip_displacement: Float[Array, ""]
+    tip_position_a: Float[Array, "3"]
+    root_moment_a: Float[Array, "3"]
+    root_bending_moment: Float[Array, ""]
+
+
+def wing_summary(model: AeroelasticModel, sol: TrimSolution) -> WingSummary:
+    """Tip deflection, inward tip displacement and root bending moment of a trimmed aircraft
+    whose lifting surface ``"wing"`` runs from the port tip through the reference node to the
+    starboard tip (as in :func:`jaxsharp.cases.hale`)."""
+    from ..beam import external_forces
+
+    names = [s.name for s in model.surfaces]
+    if "wing" not in names:
+        raise ValueError(f"wing_summary needs a surface named 'wing'; the model has {names}.")
+    nodes = list(model.surfaces[names.index("wing")].nodes)
+    if model.reference_node not in nodes:
+        raise ValueError("wing_summary: the wing must pass through the reference node.")
+    starboard = np.asarray(nodes[nodes.index(model.reference_node) + 1:])
+    tip = int(starboard[-1])
+    ref = reference_state(model.beam)
+    loads = structural_loads(model, sol.aero_nodal_a, sol.thrust * jnp.ones(model.n_thrust),
+                             gravity_in_a(model.gravity, sol.alpha))
+    ext = external_forces(model.beam, loads, sol.q)
+    mask = np.zeros((model.beam.n_nodes, 1))
+    mask[starboard] = 1.0
+    root = rigid_body_resultant(model, sol.q, ext * mask)[3:]
+    r_tip = sol.q[tip, :3]
+    return WingSummary(r_tip[2] - ref[tip, 2], r_tip[2] - sol.q[model.reference_node, 2],
+                       ref[tip, 1] - r_tip[1], r_tip, root, root[0])
 
 
 def divergence_sweep(model: AeroelasticModel, speeds, alpha, **kwargs):
