@@ -274,7 +274,12 @@ def _report_failure(residual_norm, result):
                     "2: non-finite), residual max-norm {n:.3e}", r=result, n=residual_norm)
 
 
-@eqx.filter_jit
+_TRIM_FAILED = ("trim: Newton did not converge{detail}; inspect with throw=False "
+                "(residual_norm, result), or start from a better alpha0/thrust0, raise "
+                "max_steps or n_load_steps (or the speed: no trim exists below the stall "
+                "speed).")
+
+
 def trim(model: AeroelasticModel, u_inf, *, alpha0=0.05, elevator0=0.0, thrust0=None,
          q0=None, max_steps: int = 40, n_load_steps: int = 1, throw: bool = True,
          krylov: bool = False) -> TrimSolution:
@@ -282,16 +287,38 @@ def trim(model: AeroelasticModel, u_inf, *, alpha0=0.05, elevator0=0.0, thrust0=
 
     One Newton system for the structural equilibrium plus the longitudinal force and
     pitching-moment balance. Unknowns: nodal DOFs, AoA, elevator, thrust per propeller (equal on
-    all). The residual is exact; the steps are quasi-Newton with the structural tangent, exact
+    all). The residual is exact; the steps are quasi-Newton with the structural tangent, the
     trim-variable columns (forward differences) and frozen-aero balance rows (see
     ``_trim_approx_jacobian``), so the UVLM is never differentiated in the solve. ``krylov``
     (static): the previous Newton-Krylov solver (GMRES on the exact Jacobian), kept as a
     baseline; it compiles and runs several times slower.
     Differentiable in every array leaf of the model and ``u_inf`` by the implicit function
     theorem (GMRES on exact Jacobian-vector products, preconditioned by the approximation).
-    Non-convergence (``result`` 1 or 2, ``residual_norm``) raises when ``throw`` (the residual
-    is printed to stdout first); with ``throw=False`` inspect ``converged`` and ``result``.
+    One jitted program per mesh, ``max_steps``, ``n_load_steps`` and ``krylov``; ``throw`` is
+    applied outside it. Non-convergence (``result`` 1 or 2) raises when ``throw``, with the
+    residual max-norm in the message (or printed first when called under an outer
+    transformation); with ``throw=False`` inspect ``converged``, ``result``, ``residual_norm``.
     """
+    sol = _trim_jit(model, u_inf, alpha0=alpha0, elevator0=elevator0, thrust0=thrust0, q0=q0,
+                    max_steps=max_steps, n_load_steps=n_load_steps, krylov=krylov)
+    if not throw:
+        return sol
+    if not isinstance(sol.converged, jax.core.Tracer):
+        if not bool(sol.converged):
+            raise RuntimeError(_TRIM_FAILED.format(
+                detail=f" (result {int(sol.result)}: 1 max_steps reached, 2 non-finite; "
+                       f"residual max-norm {float(sol.residual_norm):.3e})"))
+        return sol
+    jax.lax.cond(sol.converged, lambda: None,
+                 lambda: _report_failure(sol.residual_norm, sol.result))
+    q = eqx.error_if(sol.q, ~sol.converged, _TRIM_FAILED.format(
+        detail=" (the residual max-norm and result code are printed above)"))
+    return eqx.tree_at(lambda s_: s_.q, sol, q)
+
+
+@eqx.filter_jit
+def _trim_jit(model, u_inf, *, alpha0, elevator0, thrust0, q0, max_steps, n_load_steps,
+              krylov):
     if not model.free_flying:
         raise ValueError("trim needs a free-flying model (AeroelasticModel(free_flying=True)).")
     if model.n_thrust == 0 or "elevator" not in model.control_names:
@@ -319,13 +346,6 @@ def trim(model: AeroelasticModel, u_inf, *, alpha0=0.05, elevator0=0.0, thrust0=
                                     jax.lax.stop_gradient(args), 1.0)[0]
     residual_norm = jnp.max(jnp.abs(res))
     balance = _trim_residual_given_aero(sol.x, aero, args, 1.0)[0][-3:]
-    if throw:
-        jax.lax.cond(sol.converged, lambda: None,
-                     lambda: _report_failure(residual_norm, sol.result))
-        q = eqx.error_if(q, ~sol.converged, "trim: Newton did not converge (the residual "
-                         "max-norm and result code are printed above); inspect with "
-                         "throw=False (residual_norm, result), or start from a better "
-                         "alpha0/thrust0, raise max_steps or n_load_steps.")
     e_l = jnp.stack([-jnp.sin(alpha), 0.0, jnp.cos(alpha)])
     e_d = jnp.stack([jnp.cos(alpha), 0.0, jnp.sin(alpha)])
     return TrimSolution(q, alpha, elevator, thrust, controls, aero, loads.force_a @ e_l,
@@ -353,6 +373,7 @@ class WingSummary(eqx.Module):
     root_bending_moment: Float[Array, ""]
 
 
+@eqx.filter_jit
 def wing_summary(model: AeroelasticModel, sol: TrimSolution) -> WingSummary:
     """Tip deflection, inward tip displacement and root bending moment of a trimmed aircraft
     whose lifting surface ``"wing"`` runs from the port tip through the reference node to the
