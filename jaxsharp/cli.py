@@ -119,6 +119,71 @@ def cmd_aero(args) -> int:
     return 0
 
 
+def trim_result(name: str, rigid: bool = False, u_inf: float | None = None) -> dict:
+    """Trimmed level flight of a built-in free-flying case (quasi-Newton trim, steady VLM)."""
+    import jax.numpy as jnp
+
+    from .coupled import trim, wing_summary
+
+    model = _case(name)
+    if not model.free_flying:
+        raise SystemExit(f"jaxsharp: case '{name}' is a clamped wing; trim needs a free-flying "
+                         "aircraft (e.g. hale).")
+    if rigid:
+        # the same aircraft with all stiffness x 1e3 (as the hale-rigid case)
+        model = _case(name, stiffness_factor=1e3)
+    speed = 30.0 if u_inf is None else float(u_inf)
+    _log(f"trimming '{name}'{' (rigid)' if rigid else ''} at {speed} m/s "
+         "(the first call compiles, ~30-60 s)")
+    t0 = time.perf_counter()
+    sol = trim(model, jnp.asarray(speed), throw=False)
+    converged = bool(sol.converged)
+    _log(f"trim: {int(sol.n_steps)} Newton steps, residual {float(sol.residual_norm):.2e}, "
+         f"{time.perf_counter() - t0:.1f} s")
+    if not converged:
+        raise SystemExit(f"jaxsharp: trim of '{name}' at {speed} m/s did not converge (result "
+                         f"{int(sol.result)}, residual max-norm {float(sol.residual_norm):.3e}).")
+    out = {"case": name, "rigid": bool(rigid), "u_inf_m_s": speed,
+           "alpha_deg": float(np.rad2deg(float(sol.alpha))),
+           "elevator_deg": float(np.rad2deg(float(sol.elevator))),
+           "thrust_n": float(sol.thrust), "lift_n": float(sol.lift_n),
+           "drag_n": float(sol.drag_n), "residual": float(sol.residual_norm),
+           "newton_steps": int(sol.n_steps)}
+    try:
+        w = wing_summary(model, sol)
+    except ValueError:
+        return out
+    out.update({"tip_deflection_m": float(w.tip_deflection),
+                "tip_height_m": float(w.tip_height),
+                "inward_tip_displacement_m": float(w.inward_tip_displacement),
+                "root_bending_moment_n_m": float(w.root_bending_moment),
+                "root_element_bending_moment_n_m": float(w.root_element_bending_moment)})
+    return out
+
+
+def cmd_trim(args) -> int:
+    res = trim_result(args.case, args.rigid, args.u_inf)
+
+    def table(r):
+        print(f"trimmed level flight of '{r['case']}'{' (rigid)' if r['rigid'] else ''} at "
+              f"U = {r['u_inf_m_s']} m/s")
+        rows = [("angle of attack", "alpha_deg", "deg"), ("elevator", "elevator_deg", "deg"),
+                ("thrust per propeller", "thrust_n", "N"), ("lift", "lift_n", "N"),
+                ("induced drag", "drag_n", "N"),
+                ("tip deflection", "tip_deflection_m", "m"),
+                ("tip height above root", "tip_height_m", "m"),
+                ("inward tip displacement", "inward_tip_displacement_m", "m"),
+                ("root bending moment", "root_bending_moment_n_m", "N m"),
+                ("  at root element mid", "root_element_bending_moment_n_m", "N m"),
+                ("residual (max-norm)", "residual", "")]
+        for label, key, unit in rows:
+            if key in r:
+                print(f"  {label:<24} {r[key]:>12.5g} {unit}")
+
+    _emit(res, args.json, table)
+    return 0
+
+
 def demo_result() -> dict:
     """The most complete analysis available, on built-in cases with fast settings."""
     from .beam import solve_static, zero_loads
@@ -196,6 +261,12 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--u-inf", type=float, default=None, help="free-stream speed (m/s), default 30")
     a.add_argument("--json", action="store_true")
     a.set_defaults(func=cmd_aero)
+    t = sub.add_parser("trim", help="trimmed level flight: alpha, elevator, thrust, deflection")
+    t.add_argument("case")
+    t.add_argument("--rigid", action="store_true", help="all stiffness x 1e3")
+    t.add_argument("--u-inf", type=float, default=None, help="flight speed (m/s), default 30")
+    t.add_argument("--json", action="store_true")
+    t.set_defaults(func=cmd_trim)
     return p
 
 

@@ -39,3 +39,24 @@ def test_aero_json_keys_and_lift(capsys):
 def test_unknown_case_is_a_clear_error():
     with pytest.raises(SystemExit, match="unknown case 'nope'"):
         main(["modes", "nope"])
+
+
+def test_trim_json_keys_and_values(capsys):
+    """`jaxsharp trim hale --json`: one JSON object with the keys of DESIGN.md §10 on stdout,
+    progress on stderr; the values are those of tests/test_coupled_trim.py (AoA 4.70 deg)."""
+    assert main(["trim", "hale", "--json"]) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert {"alpha_deg", "elevator_deg", "thrust_n", "tip_deflection_m",
+            "root_bending_moment_n_m", "inward_tip_displacement_m", "residual"} <= set(out)
+    assert "trimming 'hale'" in captured.err
+    assert out["alpha_deg"] == pytest.approx(4.70, abs=0.05)
+    assert out["tip_deflection_m"] == pytest.approx(3.22, rel=0.10)  # seed, see trim tests
+    assert out["residual"] < 1e-3
+
+
+def test_trim_unknown_or_clamped_case_is_a_clear_error():
+    with pytest.raises(SystemExit, match="unknown case 'nope'"):
+        main(["trim", "nope"])
+    with pytest.raises(SystemExit, match="needs a free-flying"):
+        main(["trim", "patil-wing"])

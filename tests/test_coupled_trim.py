@@ -74,6 +74,12 @@ def test_flexible_trim_against_seed(flexible):
     # measured (this model): tip deflection 3.09 m, root bending moment 1984 N m
     assert float(w.tip_deflection) == pytest.approx(SEED_TIP_DEFLECTION_M, rel=0.10)
     assert float(w.root_bending_moment) == pytest.approx(SEED_ROOT_BENDING_N_M, rel=0.10)
+    # the seed's 1865 N m matches (0.1 %) our root element's moment at its integration point,
+    # half an element (0.5 m) outboard: 1867 N m; the root-node value is larger by about the
+    # root shear times 0.5 m. Likely the seed's definition; 10 % for the same reason as above
+    assert float(w.root_element_bending_moment) == pytest.approx(SEED_ROOT_BENDING_N_M,
+                                                                  rel=0.10)
+    assert 0.0 < float(w.root_bending_moment - w.root_element_bending_moment) < 200.0
     # plausible trim: a few degrees AoA, a nose-up (negative, trailing edge up) elevator and
     # a thrust equal to the induced drag (no profile drag in the VLM)
     assert 2.0 < np.rad2deg(float(sol.alpha)) < 8.0

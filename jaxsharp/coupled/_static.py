@@ -362,7 +362,11 @@ class WingSummary(eqx.Module):
     ``tip_position_a`` (3,) m; ``root_moment_a`` (3,) N m: moment about the wing root (the origin
     of A) of all external loads (aerodynamic, thrust, gravity) on the starboard wing nodes,
     i.e. the internal load the root carries (exactly, for the discretised structure);
-    ``root_bending_moment`` (N m): its x_a component (flap bending, tip up positive).
+    ``root_bending_moment`` (N m): its x_a component (flap bending, tip up positive);
+    ``root_element_bending_moment`` (N m): the flap bending moment ``S [gamma; kappa]`` of the
+    starboard root element at its (reduced) integration point, half an element outboard (the
+    value codes that report element loads from strains give; less than the root value by
+    about the root shear force times half the element length).
     """
 
     tip_deflection: Float[Array, ""]
@@ -371,6 +375,7 @@ class WingSummary(eqx.Module):
     tip_position_a: Float[Array, "3"]
     root_moment_a: Float[Array, "3"]
     root_bending_moment: Float[Array, ""]
+    root_element_bending_moment: Float[Array, ""]
 
 
 @eqx.filter_jit
@@ -378,7 +383,7 @@ def wing_summary(model: AeroelasticModel, sol: TrimSolution) -> WingSummary:
     """Tip deflection, inward tip displacement and root bending moment of a trimmed aircraft
     whose lifting surface ``"wing"`` runs from the port tip through the reference node to the
     starboard tip (as in :func:`jaxsharp.cases.hale`)."""
-    from ..beam import external_forces
+    from ..beam import element_strains, external_forces
 
     names = [s.name for s in model.surfaces]
     if "wing" not in names:
@@ -396,8 +401,15 @@ def wing_summary(model: AeroelasticModel, sol: TrimSolution) -> WingSummary:
     mask[starboard] = 1.0
     root = rigid_body_resultant(model, sol.q, ext * mask)[3:]
     r_tip = sol.q[tip, :3]
+    en = np.asarray(model.beam.element_nodes)
+    pair = {model.reference_node, int(starboard[0])}
+    e_root = next(e for e in range(len(en)) if set(en[e].tolist()) == pair)
+    stress = model.beam.stiffness[e_root] @ element_strains(model.beam, sol.q)[e_root]
+    # flap bending about x_a: the y_b component of the section moment times y_b . x_a
+    y_b_a = model.beam.element_frames_ab[e_root][:, 1]
+    m_elem = stress[4] * y_b_a[0]
     return WingSummary(r_tip[2] - ref[tip, 2], r_tip[2] - sol.q[model.reference_node, 2],
-                       ref[tip, 1] - r_tip[1], r_tip, root, root[0])
+                       ref[tip, 1] - r_tip[1], r_tip, root, root[0], m_elem)
 
 
 def divergence_sweep(model: AeroelasticModel, speeds, alpha, **kwargs):

@@ -1,0 +1,97 @@
+"""Coupled benchmarks: trim of the free-flying HALE (and, below, the coupled time step).
+
+Run: ``.venv/bin/python benchmarks/coupled.py [--repeats 5] [--no-baseline] [--mesh small]``.
+Prints one table: compile time (first call, s: tracing + XLA compilation + one run) and median
+run time (s, ``block_until_ready``, repeated at new speeds near 30 m/s so nothing is cached) of
+
+- ``trim (quasi-Newton)``: :func:`jaxsharp.coupled.trim`, the default solver (structural tangent,
+  trim columns by differences and frozen-aero balance rows; the UVLM is not differentiated);
+- ``trim (Newton-Krylov, baseline)``: the previous solver, ``trim(..., krylov=True,
+  n_load_steps=4)`` (its former defaults), measured in the same run;
+
+for ``hale`` (flexible) and ``hale`` with all stiffness x 1e3 (rigid), full default mesh (55
+nodes, 327 unknowns, 176 panels) unless ``--mesh small``. The Newton steps and the trimmed AoA
+are printed so the rows can be checked to solve the same problem.
+"""
+
+from __future__ import annotations
+
+import os
+
+# see benchmarks/beam.py: single-threaded OpenBLAS for the small dense LU solves
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import statistics
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxsharp  # noqa: F401  (x64)
+from jaxsharp.cases import hale
+from jaxsharp.coupled import trim
+
+SMALL = dict(n_wing=16, n_tail=4, n_fin=2, n_fuselage=4, m_chordwise=2)
+
+
+def _time_trim(model, repeats, **kwargs):
+    speeds = [30.0 + 0.1 * i for i in range(repeats + 1)]
+    t0 = time.perf_counter()
+    sol = jax.block_until_ready(trim(model, jnp.asarray(speeds[0]), **kwargs))
+    first = time.perf_counter() - t0
+    runs = []
+    for u in speeds[1:]:
+        t0 = time.perf_counter()
+        jax.block_until_ready(trim(model, jnp.asarray(u), **kwargs))
+        runs.append(time.perf_counter() - t0)
+    return first, statistics.median(runs), sol
+
+
+def trim_rows(repeats: int, baseline: bool, mesh: dict):
+    rows = []
+    for label, factor in (("hale", 1.0), ("hale rigid (x1e3)", 1e3)):
+        model = hale(stiffness_factor=factor, **mesh)
+        size = f"{model.beam.n_nodes} nodes"
+        solvers = [("trim (quasi-Newton)", {})]
+        if baseline:
+            solvers.append(("trim (Newton-Krylov, baseline)", {"krylov": True,
+                                                                 "n_load_steps": 4}))
+        for name, kwargs in solvers:
+            first, run, sol = _time_trim(model, repeats, **kwargs)
+            rows.append((f"{name}, {label}", size, first, run, int(sol.n_steps),
+                         float(np.rad2deg(float(sol.alpha)))))
+            _print_row(rows[-1])
+    return rows
+
+
+def _print_row(row):
+    name, size, first, run, steps, alpha = row
+    print(f"{name:<48} {size:>9} {first:>12.1f} {run:>9.3f} {steps:>7d} {alpha:>12.4f}",
+          flush=True)
+
+
+# ----------------------------------------------------------------------------------------------
+# coupled time step: section to be added (jaxsharp/coupled/_dynamics.py owner); append rows of
+# the same form (name, size, compile s, median run s, steps, extra) to the table in main().
+# ----------------------------------------------------------------------------------------------
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--no-baseline", action="store_true", help="skip the Newton-Krylov rows")
+    p.add_argument("--mesh", choices=("default", "small"), default="default")
+    args = p.parse_args(argv)
+    mesh = SMALL if args.mesh == "small" else {}
+    print(f"jax {jax.__version__}, {jax.devices()[0].platform}, {os.cpu_count()} CPU cores, "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
+    print(f"{'benchmark':<48} {'size':>9} {'compile [s]':>12} {'run [s]':>9} "
+          f"{'Newton':>7} {'alpha [deg]':>12}", flush=True)
+    trim_rows(args.repeats, not args.no_baseline, mesh)  # rows printed as they finish
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
