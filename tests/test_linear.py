@@ -400,3 +400,24 @@ def test_flutter_speed_derivative():
     np.testing.assert_allclose(t.frequency_rad_s, fd_w, rtol=1e-5)
     jit_grad = jax.jit(jax.grad(lambda p: jl.flutter_speed(fn, p, v0).speed_m_s))(k_a)
     np.testing.assert_allclose(jit_grad, grad, rtol=1e-12)
+
+
+def test_identity_states_solve():
+    # An oscillator loaded by a wake-like delay line of its own displacement (the line's rows
+    # of E are the identity's, and the oscillator's row depends on the line's next values):
+    # the structured solve (factor E only on the oscillator's states) equals the dense one.
+    def residual(xn, x, u):
+        r = oscillator_residual(xn, x, {"force": u["force"] - 30.0 * jnp.sum(
+            0.7 ** jnp.arange(8) * xn["wake"])}, k3=0.0)
+        r["wake"] = xn["wake"] - jnp.concatenate([x["x"][None], 0.99 * x["wake"][:-1]])
+        return r
+
+    x0 = dict(ZERO_STATE, wake=jnp.zeros(8))
+    ss = jl.linearize(residual, None, x0, ZERO_INPUT, dt=jnp.asarray(DT))
+    assert ss.states.names[2:4] == ("wake[0]", "wake[1]")  # dict keys sorted: a, v, wake, x
+    us = jnp.sin(jnp.arange(200.0) * 0.2)[:, None]
+    dense = ss.simulate(None, us)
+    tan = jl.tangent(residual, None, x0, ZERO_INPUT, dt=jnp.asarray(DT))
+    structured = tan.simulate(None, us, identity_states="wake[*]")
+    amp = float(jnp.max(jnp.abs(dense.x)))
+    np.testing.assert_allclose(structured.x, dense.x, rtol=0, atol=1e-12 * amp)

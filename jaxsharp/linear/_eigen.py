@@ -22,6 +22,7 @@ the jittable, vmappable, differentiable jax counterpart for an invertible ``E``.
 from __future__ import annotations
 
 import re
+import warnings
 from collections.abc import Callable, Sequence
 
 import equinox as eqx
@@ -88,7 +89,7 @@ def discrete_eigenvalues(A: Float[Array, "n n"], E: Float[Array, "n n"] | None =
 
 
 def _zero_rows(m, tol):
-    scale = max(float(np.max(np.abs(m))), 1e-300)
+    scale = float(np.max(np.abs(m))) if m.size else 0.0
     return np.nonzero(np.max(np.abs(m), axis=1) <= tol * scale)[0]
 
 
@@ -99,7 +100,7 @@ def _eliminate(A, E, T, rows, cons, tol):
     n = A.shape[1]
     _, r, piv = sl.qr(cons, mode="economic", pivoting=True)
     d = np.abs(np.diag(r))
-    rank = int(np.sum(d > tol * max(d[0], 1e-300))) if d.size else 0
+    rank = int(np.sum(d > 1e-12 * max(d[0], 1e-300))) if d.size else 0
     if rank < len(rows):  # dependent constraints: a singular pencil part, leave it
         return A, E, T, False
     k = piv[:rank]
@@ -112,12 +113,14 @@ def _eliminate(A, E, T, rows, cons, tol):
     return A[keep] @ t, E[keep] @ t, T @ t, True
 
 
-def reduce_pencil(A, E, tol: float = 1e-13):
+def reduce_pencil(A, E, tol: float = 0.0):
     """Remove the infinite and zero eigenvalues coming from constraint rows (module docstring).
 
     Returns ``(A_r, E_r, T)`` (numpy): the finite nonzero eigenvalues of ``(A, E)`` are those of
     ``(A_r, E_r)`` and an eigenvector ``v_r`` of the reduced pencil is ``T v_r`` on the full
-    state. ``tol``: a row is zero when its largest entry is below ``tol`` times the matrix's.
+    state. ``tol``: a row is zero when its largest entry is at most ``tol`` times the matrix's
+    (default 0: exact structural zeros, which is what ``jax.jacfwd`` gives). Constraint rows that
+    are linearly dependent (rank below 1e-12 relative) are left in place.
     """
     A = np.asarray(A, float)
     E = np.asarray(E, float)
@@ -200,7 +203,17 @@ def eigen(system, *, n_modes: int | None = None, target: complex = 0.0, reduce: 
         lu = sl.lu_factor(A - sigma * E)
         op = ssl.LinearOperator(A.shape, matvec=lambda x: sl.lu_solve(lu, E @ x),
                                 dtype=np.result_type(lu[0].dtype, float))
-        nu, v = ssl.eigs(op, k=k, which="LM")
+        # a roomy Krylov space: clusters (z = 1 neutral states, Jordan blocks) slow ARPACK down
+        ncv = min(A.shape[0] - 1, max(2 * k + 1, k + 20))
+        v0 = np.random.default_rng(0).standard_normal(A.shape[0])  # reproducible
+        try:
+            nu, v = ssl.eigs(op, k=k, which="LM", ncv=ncv, v0=v0)
+        except ssl.ArpackNoConvergence as err:  # keep the converged ones, say so
+            warnings.warn(f"eigen: shift-invert converged {len(err.eigenvalues)} of {k} "
+                          "eigenvalues (a cluster or defective eigenvalue near the target); "
+                          "returning those. Ask for fewer modes or move the target.",
+                          stacklevel=2)
+            nu, v = err.eigenvalues, err.eigenvectors
         z = sigma + 1.0 / nu
     z = np.asarray(z, complex)
     s = np.log(z) / dt

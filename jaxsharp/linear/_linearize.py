@@ -19,7 +19,9 @@ from collections.abc import Callable, Sequence
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg as jsl
 import lineax as lx
+import numpy as np
 from jaxtyping import Array, Float
 
 from ._names import Layout, make_layout
@@ -175,16 +177,35 @@ class TangentSystem(eqx.Module):
         return (lambda dx, du: -r_lin(zx, dx, du)), (lambda v: r_lin(v, zx, zu)), out
 
     def simulate(self, x0: Float[Array, " n"] | None, us: Float[Array, "N m"],
-                 solver: lx.AbstractLinearSolver | None = None) -> LinearResponse:
-        """March the tangent step over ``us`` (N, m) from ``x0`` (n,; None = 0). ``solver``:
-        a lineax solver for ``E dx+ = rhs`` (default ``lx.LU()``, E materialised once; use
-        ``lx.GMRES(rtol, atol, restart=...)`` for a solve that never forms E). Ignored for
-        explicit steps."""
-        return _simulate_tangent(self, x0, us, lx.LU() if solver is None else solver)
+                 solver: lx.AbstractLinearSolver | None = None, *,
+                 identity_states=None) -> LinearResponse:
+        """March the tangent step over ``us`` (N, m) from ``x0`` (n,; None = 0).
+
+        ``solver``: a lineax solver for ``E dx+ = rhs`` (default ``lx.LU()``: E materialised
+        by jvps and factored once; ``lx.GMRES(rtol, atol, restart=...)`` never forms E).
+        ``identity_states``: names (wildcards, e.g. ``'wake_circulation*'``) or indices of
+        states whose residual row is ``x_next_i - f_i(x, u)``, i.e. a row of E equal to the
+        identity's (wake convection, delays, kinematic updates; the residual must list its
+        entries in the state's order). Then ``E = [[E_rr, E_ri], [0, I]]`` and only ``E_rr``
+        is materialised and factored: a step costs one jvp of the residual plus a solve of the
+        size of the non-trivial states, so wake convection stays O(n) (needs ``lx.LU()``).
+        Ignored for explicit steps."""
+        idx = None
+        if identity_states is not None and not self.explicit:
+            idx = identity_states
+            if isinstance(idx, str) or (isinstance(idx, list | tuple) and idx and
+                                        isinstance(idx[0], str)):
+                idx = (self.states.indices(idx) if isinstance(idx, str)
+                       else [self.states.index(n) for n in idx])
+            idx = tuple(int(i) for i in np.unique(np.asarray(idx, int)))
+            if self.residual_layout.treedef != self.states.treedef:
+                raise ValueError("simulate(identity_states=...): the residual pytree must have "
+                                 "the structure of the state (row i of E is state i's).")
+        return _simulate_tangent(self, x0, us, lx.LU() if solver is None else solver, idx)
 
 
 @eqx.filter_jit
-def _simulate_tangent(sys: TangentSystem, x0, us, solver) -> LinearResponse:
+def _simulate_tangent(sys: TangentSystem, x0, us, solver, identity) -> LinearResponse:
     us = jnp.asarray(us)
     if us.ndim != 2 or us.shape[1] != sys.inputs.size:
         raise ValueError(f"simulate: us must have shape (n_steps, {sys.inputs.size}), got "
@@ -193,6 +214,17 @@ def _simulate_tangent(sys: TangentSystem, x0, us, solver) -> LinearResponse:
     rhs, e_mv, out = sys.linear_maps()
     if sys.explicit:
         solve = lambda b: b  # noqa: E731
+    elif identity:
+        ident = np.asarray(identity, int)
+        rest = np.setdiff1d(np.arange(sys.n_states), ident)
+        basis = jnp.zeros((len(rest), sys.n_states)).at[np.arange(len(rest)), rest].set(1.0)
+        e_rr = jax.vmap(e_mv)(basis)[:, rest].T  # columns E[rest, j] for j in rest
+        lu = jsl.lu_factor(e_rr)
+
+        def solve(b):
+            x_i = jnp.zeros_like(b).at[ident].set(b[ident])
+            r = b - e_mv(x_i)  # rows rest: b_r - E_ri x_i
+            return x_i.at[rest].set(jsl.lu_solve(lu, r[rest]))
     else:
         struct = jax.ShapeDtypeStruct((sys.n_states,), jnp.float64)
         op = lx.FunctionLinearOperator(e_mv, struct)
