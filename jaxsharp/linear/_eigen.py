@@ -200,9 +200,15 @@ def eigen(system, *, n_modes: int | None = None, target: complex = 0.0, reduce: 
         sigma = complex(np.exp(complex(target) * dt)) * (1.0 + 1e-7)
         if abs(sigma.imag) < 1e-300:
             sigma = sigma.real
-        lu = sl.lu_factor(A - sigma * E)
-        op = ssl.LinearOperator(A.shape, matvec=lambda x: sl.lu_solve(lu, E @ x),
-                                dtype=np.result_type(lu[0].dtype, float))
+        lu = sl.lu_factor(A - sigma * E, check_finite=False)
+
+        def matvec(x):
+            x = np.asarray(x).ravel()
+            # real E times a complex vector without numpy's complex copy of E on every call
+            ex = E @ x if not np.iscomplexobj(x) else (E @ x.real) + 1j * (E @ x.imag)
+            return sl.lu_solve(lu, ex, check_finite=False)
+
+        op = ssl.LinearOperator(A.shape, matvec=matvec, dtype=np.result_type(lu[0].dtype, float))
         # a roomy Krylov space: clusters (z = 1 neutral states, Jordan blocks) slow ARPACK down
         ncv = min(A.shape[0] - 1, max(2 * k + 1, k + 20))
         v0 = np.random.default_rng(0).standard_normal(A.shape[0])  # reproducible
