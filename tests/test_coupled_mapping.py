@@ -10,6 +10,7 @@ from jaxsharp.beam import external_forces, reference_state, zero_loads
 from jaxsharp.cases import hale, patil_wing
 from jaxsharp.coupled import lattice, nodal_aero_loads, surface_vertices
 from jaxsharp.rotation import crv_to_dcm
+from jaxsharp.uvlm import FlowConditions, init_state, ring_vertices, uvlm_step
 
 KEY = jax.random.PRNGKey(7)
 
@@ -56,9 +57,13 @@ def test_vertex_velocity_is_time_derivative():
         np.testing.assert_allclose(v, fd, rtol=1e-7, atol=1e-8)
 
 
-@pytest.mark.parametrize("case", ["patil", "hale"])
-def test_force_map_is_transpose_of_displacement_map(case):
-    """Generalized nodal forces from panel forces equal J^T F, J = d(panel points)/dq."""
+@pytest.mark.parametrize("case,te_row", [("patil", True), ("patil", False), ("hale", True)])
+def test_force_map_is_transpose_of_displacement_map(case, te_row):
+    """Generalized nodal forces from panel forces equal J^T F, J = d(panel points)/dq, for the
+    UVLM's (M+1, N) ring-segment forces (te_row) and for (M, N) leading-segment forces."""
+    def rows(m):
+        return m + 1 if te_row else m
+
     if case == "patil":
         model = patil_wing(n_elements=6)
     else:
@@ -70,9 +75,8 @@ def test_force_map_is_transpose_of_displacement_map(case):
         lat, _ = lattice(model, q_, controls=controls)
         pts = []
         for s in lat:
-            v = s.vertices_a
-            quarter = 0.75 * v[:-1] + 0.25 * v[1:]
-            pts.append(0.5 * (quarter[:, :-1] + quarter[:, 1:]))
+            r = ring_vertices(s.vertices_a)  # rows 0..M-1 leading segments, row M the TE one
+            pts.append(0.5 * (r[:, :-1] + r[:, 1:])[:rows(s.vertices_a.shape[0] - 1)])
         return tuple(pts)
 
     pts, vjp = jax.vjp(panel_points, q)
@@ -99,3 +103,29 @@ def test_attach_rejects_node_off_chord_line():
     verts[..., 2] += 0.3  # lift the whole surface 0.3 m above the beam
     with pytest.raises(ValueError, match="off the chord line"):
         attach_surface(model.beam, Surface(jnp.asarray(verts)), np.arange(5))
+
+
+def test_nodal_loads_carry_the_uvlm_moment():
+    """A twisting Patil wing (twist and twist rate growing along the span) in its first UVLM step
+    (impulsive start: unsteady term and trailing-edge segment force large): the vertex velocities
+    equal central differences of the vertex positions along q_dot, and the nodal forces and
+    moments from nodal_aero_loads have the UVLM's total force and its moment about the origin
+    (virtual work lumping is exact, so the beam sees the UVLM's pitching moment)."""
+    model = patil_wing(n_elements=4, m_chordwise=4)
+    q0 = reference_state(model.beam)
+    eta = q0[:, 1] / 16.0  # 0 at the clamped root, 1 at the tip
+    q = q0.at[:, 4].set(0.02 * eta)
+    q_dot = jnp.zeros_like(q).at[:, 4].set(0.5 * eta).at[:, 2].set(0.3 * eta)
+    lat, vel = lattice(model, q, q_dot)
+    h = 1e-6
+    fd = (lattice(model, q + h * q_dot)[0][0].vertices_a
+          - lattice(model, q - h * q_dot)[0][0].vertices_a) / (2 * h)
+    np.testing.assert_allclose(vel[0], fd, rtol=1e-7, atol=1e-9)
+    u, dt = 12.0, 1.0 / (4 * 12.0)
+    flow = FlowConditions(jnp.array([u, 0.0, 0.3]))
+    _, loads = uvlm_step(lat, vel, flow, init_state(lat, flow, dt, 4), dt, 0.0889)
+    assert loads.panel_force_a[0].shape == (5, 4, 3)  # M + 1 ring rows, N = 4 strips
+    nodal = nodal_aero_loads(model.surfaces, model.beam.n_nodes, q, lat, loads.panel_force_a)
+    np.testing.assert_allclose(nodal[:, :3].sum(0), loads.force_a, rtol=1e-12, atol=1e-12)
+    moment = jnp.sum(jnp.cross(q[:, :3], nodal[:, :3]) + nodal[:, 3:], axis=0)
+    np.testing.assert_allclose(moment, loads.moment_a, rtol=1e-11, atol=1e-10)

@@ -379,3 +379,80 @@ def test_no_recompilation_for_new_values():
     n_first = count["n"]
     uvlm.simulate(mk(alpha=0.02, h0=0.1), st, DT, 8, RHO)
     assert count["n"] == n_first
+
+
+class Pitch2D(eqx.Module):
+    """Harmonic pitch ``alpha = a0 sin(omega t)`` of a 2-D plate about ``pivot`` (array leaves:
+    one compilation per lattice)."""
+
+    surf: uvlm.Surface
+    pivot: jax.Array
+    a0: jax.Array
+    omega: jax.Array
+
+    def __call__(self, t):
+        al = self.a0 * jnp.sin(self.omega * t)
+        ad = self.a0 * self.omega * jnp.cos(self.omega * t)
+        v = self.pivot + (self.surf.vertices_a - self.pivot) @ rotation_y(al).T
+        vel = jnp.cross(jnp.array([0.0, ad, 0.0]), v - self.pivot)
+        return (self.surf.with_vertices(v),), (vel,), uvlm.FlowConditions(jnp.array([U, 0, 0.]))
+
+
+def theodorsen_pitch_moment(k, a):
+    """Theodorsen's nose-up moment per unit span about x = b (1 + a) from the leading edge, per
+    unit complex pitch amplitude (alpha = Re(alpha_hat e^{i omega t}), h = 0)."""
+    b, omega = CHORD / 2, 2 * k * U / CHORD
+    nc = np.pi * RHO * b**2 * (-U * b * (0.5 - a) * 1j * omega + b**2 * (1 / 8 + a**2) * omega**2)
+    return nc + 2 * np.pi * RHO * U * b**2 * (a + 0.5) * theodorsen(k) * (U + b * (0.5 - a) * 1j
+                                                                           * omega)
+
+
+def pitch_moment_ratio(m, k, a=0.0, a0=0.01):
+    """First harmonic of the UVLM moment about the axis over the last period divided by
+    Theodorsen's, and the ratio of the aerodynamic work per cycle on the pitch motion
+    (W = pi Im(M_hat conj(alpha_hat)), negative: damping) to Theodorsen's; M = m chordwise panels,
+    U dt = c / m, 4 periods at k = 0.5 (the whole wake is kept)."""
+    surf = uvlm.build_surface(jnp.array([0.0, -SPAN2D / 2, 0.0]), CHORD, SPAN2D, m, 1)
+    dt, n = CHORD / (m * U), 25 * m
+    pivot = jnp.array([CHORD / 2 * (1 + a), 0.0, 0.0])
+    omega = 2 * k * U / CHORD
+    c = Pitch2D(surf, pivot, jnp.asarray(a0, jnp.float64), jnp.asarray(omega, jnp.float64))
+    st = uvlm.init_state(c(0.0)[0], uvlm.FlowConditions(jnp.array([U, 0.0, 0.0])), dt, n)
+    _, loads = uvlm.simulate(c, st, dt, n, RHO)
+    f, p = loads.panel_force_a[0], loads.panel_point_a[0]
+    my = np.asarray(jnp.sum(jnp.cross(p - pivot, f), axis=(1, 2))[:, 1]) / SPAN2D
+    # moment_a (about the origin of A) is the moment of the lumped forces
+    np.testing.assert_allclose(np.asarray(loads.moment_a[:, 1]) / SPAN2D,
+                               my - float(pivot[0]) * np.asarray(loads.force_a[:, 2]) / SPAN2D,
+                               rtol=1e-9, atol=1e-12)
+    t = dt * np.arange(1, n + 1)
+    m_hat, m_th = first_harmonic(t, my, omega) / (-1j * a0), theodorsen_pitch_moment(k, a)
+    return m_hat / m_th, m_hat.imag / m_th.imag
+
+
+def test_theodorsen_pitching_moment():
+    """Pitch about mid-chord (a = 0, behind the aerodynamic centre, where Theodorsen's pitch
+    damping is positive): first harmonic of the moment about the axis vs Theodorsen.
+
+    The moment converges only to first order in 1/M (U dt = c/M, so time step and panel size
+    shrink together): with the loads at their points (unsteady term at the ring centres) the
+    complex error |M/M_th - 1| is ~0.9/M at k = 0.5 (0.25, 0.11, 0.05 for M = 4, 8, 16) and the
+    aerodynamic pitch damping (work per cycle, Im part) is 32 %, 70 %, 86 % of Theodorsen's
+    (k = 0.5; 16 %, 64 %, 84 % at k = 1.3). Asserted: magnitude at M = 8 within 5 % (measured
+    0.5 % at k = 0.5, 4 % at k = 1), damping between 55 % and 100 % of Theodorsen's at M = 8 and
+    always positive at M = 4, k = 1.3 (omega dt = 0.65, the Patil-wing torsion setting), and the
+    first-order convergence from M = 8 to 16. Before the fix (unsteady term lumped at the ring's
+    leading segment, c/2M ahead of its centre) the M = 8 damping was 39 % and 22 % of
+    Theodorsen's at k = 0.5 and 1, and at M = 4, k = 1.3 the air fed energy into the pitch motion
+    (work per cycle -0.35 times Theodorsen's). The moment at the quarter chord (a = -1/2) has
+    the same absolute error, larger relatively: 0.47, 0.75, 0.88, 0.94 of Theodorsen's for
+    M = 4, 8, 16, 32 at k = 0.5 (not asserted)."""
+    r4 = pitch_moment_ratio(4, 1.3)
+    r8 = {k: pitch_moment_ratio(8, k) for k in (0.5, 1.0)}
+    r16 = pitch_moment_ratio(16, 0.5)
+    for ratio, damping in r8.values():
+        assert abs(abs(ratio) - 1) < 0.05
+        assert 0.55 < damping < 1.0
+    assert r4[1] > 0.1  # measured 0.16; -0.35 (negative damping) before the fix
+    assert abs(r16[0] - 1) < 0.6 * abs(r8[0.5][0] - 1)  # first order: measured 0.46
+    assert r8[0.5][1] < r16[1] < 1.0

@@ -9,9 +9,11 @@ Control surfaces rotate the offsets of the vertices aft of their hinge about the
 axis before this map (nonlinear geometry). Vertex velocities relative to A are the exact time
 derivative of the map (a ``jax.jvp`` along ``q_dot`` and the control rates). Aerodynamic panel
 forces are lumped onto the nodes by virtual work (Eq. 13): a force ``F`` at the midpoint of a
-ring's leading segment acts half at each of its two vertices, and a vertex force ``f`` gives the
+spanwise ring segment acts half at each of its two ring vertices, each ring vertex being a fixed
+linear combination of two surface vertices of its column, and a vertex force ``f`` gives the
 node ``f`` and the moment ``(zeta - R_k) x f``, both in A. This is exactly the transpose of the
-linearised displacement map (tested).
+linearised displacement map (tested), so the nodal moments are the moments of the panel forces
+at their points.
 """
 
 from __future__ import annotations
@@ -155,21 +157,27 @@ def nodal_aero_loads(surfaces: tuple[AttachedSurface, ...], n_nodes: int, q, lat
                      panel_force_a) -> Float[Array, "n 6"]:
     """Nodal forces and moments in A (n, 6) about the deformed nodes from panel forces (Eq. 13).
 
-    ``panel_force_a``: tuple of (M, N, 3) forces (N, in A) at the midpoints of the rings' leading
-    segments (as returned by the UVLM); the ring leading segment of panel (i, j) runs between the
-    quarter-chord points of vertex columns j and j+1, whose position is linear in the vertices,
-    so the force is distributed onto the panel's vertices with the same weights (virtual work).
+    ``panel_force_a``: tuple of forces (N, in A) at the midpoints of the spanwise ring segments,
+    per surface either ``(M+1, N, 3)`` (as returned by the UVLM: rows 0..M-1 the rings' leading
+    segments, row M the trailing-edge ring segment) or ``(M, N, 3)`` (leading segments only).
+    Ring row i < M runs between the quarter-chord points ``0.75 v_i + 0.25 v_i+1`` of panel row
+    i, row M between ``1.25 v_M - 0.25 v_M-1`` (``uvlm.ring_vertices``); these points are linear
+    in the vertices, so each force is distributed onto the vertices with the same weights
+    (virtual work: exact forces and moments).
     """
     out = jnp.zeros((n_nodes, 6), q.dtype)
     for s, lat, f in zip(surfaces, lattice, panel_force_a, strict=True):
         verts = lat.vertices_a
         m, n = s.shape
-        # vertex forces with the weights of the leading-segment midpoint of each ring:
-        # point = 0.5 (p_ij + p_ij+1), p_ij = 0.75 v_ij + 0.25 v_i+1j (quarter chord of panel i)
-        w = 0.5 * f  # (M, N, 3) to each of columns j, j+1
-        per_row = jnp.zeros((m, n + 1, 3), f.dtype).at[:, :-1].add(w).at[:, 1:].add(w)
+        if f.shape[0] not in (m, m + 1) or f.shape[1:] != (n, 3):
+            raise ValueError(f"nodal_aero_loads '{s.name}': panel forces of shape {f.shape}; "
+                             f"expected ({m + 1}, {n}, 3) or ({m}, {n}, 3).")
+        w = 0.5 * f  # to each of columns j, j+1 of the segment's ring row
+        per_row = jnp.zeros((f.shape[0], n + 1, 3), f.dtype).at[:, :-1].add(w).at[:, 1:].add(w)
         vf = jnp.zeros((m + 1, n + 1, 3), f.dtype)  # vertex forces (M+1, N+1, 3)
-        vf = vf.at[:-1].add(0.75 * per_row).at[1:].add(0.25 * per_row)
+        vf = vf.at[:-1].add(0.75 * per_row[:m]).at[1:].add(0.25 * per_row[:m])
+        if f.shape[0] == m + 1:  # trailing-edge ring segment
+            vf = vf.at[m].add(1.25 * per_row[m]).at[m - 1].add(-0.25 * per_row[m])
         idx = np.asarray(s.nodes)
         arm = verts - q[idx, :3][None]
         node_f = jnp.sum(vf, axis=0)  # (N+1, 3)

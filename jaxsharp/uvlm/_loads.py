@@ -7,9 +7,21 @@ trailing-edge segment carries the net ``Gamma_wake[0] - Gamma[M-1]`` (as in Simp
 SHARPy's KJ method): with the wake panel length ``U dt`` equal to the last bound panel's chord,
 the usual UVLM setting, this reproduces Theodorsen and Sears within 1 % in magnitude up to k = 1
 with M = 8, whereas omitting it overestimates the unsteady lift by O(chord / M). The unsteady
-term ``rho * dGamma/dt * area * normal`` is added per ring. Per-panel forces are lumped at the
-centre of each ring's leading segment: the leading segment's force, half of each side segment's
-force, the unsteady term and, for the last row, the trailing-edge segment's force.
+term ``rho * dGamma/dt * area * normal`` is added per ring.
+
+Forces are lumped on the M+1 spanwise ring segments ("ring lines", the last one being the
+trailing-edge segment) at their midpoints, so that the moment of the lumped forces is the moment
+of the discrete force system: each spanwise segment's Kutta-Joukowski force acts at its own
+midpoint; a ring's unsteady term (a uniform pressure jump over the ring, resultant at the ring
+centre = the mean of its four corners = the mean of its leading- and trailing-segment midpoints)
+goes half to the ring's leading and half to its trailing segment. Half the force on each side
+segment (shared by two rings) still goes to each ring's leading segment, half a ring chord ahead
+of the segment's midpoint: those forces come from spanwise velocities only (small, mostly at the
+tips), and keeping them there leaves steady results unchanged to round-off (in steady flow the
+unsteady term and the trailing-edge segment's net strength vanish). Lumping the unsteady term at
+the leading segment, as done before, moved it forward by half a ring chord, c / 2M: for a plate
+pitching about mid-chord at k = 0.5-1.3 with M = 4 that turned the aerodynamic pitch damping
+negative. The moment still converges only to first order in 1/M (see the Theodorsen moment test).
 """
 
 import equinox as eqx
@@ -21,9 +33,11 @@ class UVLMLoads(eqx.Module):
     """Loads on the lattice (not on mirror images), all in A.
 
     Attributes:
-        panel_force_a: per surface ``(M, N, 3)`` force (N) on each panel.
-        panel_point_a: per surface ``(M, N, 3)`` application points (m): centres of the rings'
-            leading segments.
+        panel_force_a: per surface ``(M+1, N, 3)`` forces (N) lumped on the spanwise ring
+            segments (row i: leading segment of ring i; row M: the trailing-edge segment of the
+            last ring); see the module doc. Their sum over rows is the strip force.
+        panel_point_a: per surface ``(M+1, N, 3)`` application points (m): midpoints of those
+            segments (``ring_vertices`` rows, averaged over adjacent columns).
         force_a: (3,) total force (N). moment_a: (3,) total moment (N m) of the panel forces
             about ``moment_point_a``. surface_force_a: (S, 3) force per surface (N).
         lift, drag: (N) components of ``force_a`` normal to / along the reference relative wind
@@ -72,14 +86,16 @@ def surface_segment_strengths(circulation, wake_circulation_row0):
 
 def panel_loads(rho, span_strength, chord_strength, span_seg, chord_seg, v_span, v_chord,
                 circulation_dot, area, normal_a):
-    """Per-panel forces (M, N, 3) and points (M, N, 3) from segment data (see module doc)."""
+    """Forces (M+1, N, 3) lumped at the spanwise segments' midpoints (M+1, N, 3) (module doc)."""
     (mid_s, dl_s), (_, dl_c) = span_seg, chord_seg
-    f_span = rho * span_strength[..., None] * jnp.cross(v_span, dl_s)  # (M+1, N, 3)
+    f = rho * span_strength[..., None] * jnp.cross(v_span, dl_s)  # (M+1, N, 3)
     f_chord = rho * chord_strength[..., None] * jnp.cross(v_chord, dl_c)  # (M, N+1, 3)
-    f = f_span[:-1] + 0.5 * (f_chord[:, :-1] + f_chord[:, 1:])
-    f = f + rho * (circulation_dot * area)[..., None] * normal_a
-    f = f.at[-1].add(f_span[-1])
-    return f, mid_s[:-1]
+    # half of each side segment's force on the ring's leading segment; the unsteady term at the
+    # ring centre (half on its leading, half on its trailing segment)
+    f = f.at[:-1].add(0.5 * (f_chord[:, :-1] + f_chord[:, 1:]))
+    unsteady = rho * (circulation_dot * area)[..., None] * normal_a
+    f = f.at[:-1].add(0.5 * unsteady).at[1:].add(0.5 * unsteady)
+    return f, mid_s
 
 
 def assemble_loads(panel_forces, panel_points, u_ref_a, moment_point_a):
