@@ -18,6 +18,8 @@ from jaxsharp.coupled import (
     NEWTON_MAX_STEPS_REACHED,
     NEWTON_NONFINITE,
     NEWTON_SUCCESS,
+    TRIM_IMPLAUSIBLE,
+    TRIM_MAX_ALPHA,
     trim,
     wing_summary,
 )
@@ -173,8 +175,9 @@ def test_trim_failure_result_code_without_throw(flexible):
     model, _ = flexible
     sol = trim(model, jnp.asarray(4.0), throw=False)
     assert not bool(sol.converged)
-    assert int(sol.result) in (NEWTON_MAX_STEPS_REACHED, NEWTON_NONFINITE)
-    assert not float(sol.residual_norm) < 1.0  # large or NaN
+    assert int(sol.result) in (NEWTON_MAX_STEPS_REACHED, NEWTON_NONFINITE, TRIM_IMPLAUSIBLE)
+    # either the residual is large/NaN, or Newton found an unphysical root (|alpha| > 30 deg)
+    assert (not float(sol.residual_norm) < 1.0) or abs(float(sol.alpha)) > TRIM_MAX_ALPHA
 
 
 @pytest.mark.slow

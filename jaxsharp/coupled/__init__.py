@@ -1,5 +1,13 @@
 """Coupling of the beam and the UVLM: mapping, static aeroelasticity, trim, time marching."""
 
+from ._dynamics import CoupledOutputs as CoupledOutputs
+from ._dynamics import CoupledSettings as CoupledSettings
+from ._dynamics import CoupledSolution as CoupledSolution
+from ._dynamics import CoupledState as CoupledState
+from ._dynamics import coupled_initial_state as coupled_initial_state
+from ._dynamics import coupled_simulate as coupled_simulate
+from ._dynamics import coupled_step as coupled_step
+from ._dynamics import trimmed_initial_state as trimmed_initial_state
 from ._mapping import AttachedSurface as AttachedSurface
 from ._mapping import ControlChannel as ControlChannel
 from ._mapping import attach_surface as attach_surface
@@ -16,6 +24,8 @@ from ._newton import NEWTON_NONFINITE as NEWTON_NONFINITE
 from ._newton import NEWTON_SUCCESS as NEWTON_SUCCESS
 from ._newton import NewtonSolution as NewtonSolution
 from ._newton import newton_solve as newton_solve
+from ._static import TRIM_IMPLAUSIBLE as TRIM_IMPLAUSIBLE
+from ._static import TRIM_MAX_ALPHA as TRIM_MAX_ALPHA
 from ._static import StaticAeroelasticSolution as StaticAeroelasticSolution
 from ._static import TrimSolution as TrimSolution
 from ._static import WingSummary as WingSummary

@@ -36,6 +36,8 @@ from ._model import AeroelasticModel, lattice, rigid_body_resultant, structural_
 from ._newton import newton_solve
 
 _WAKE_LENGTH_FACTOR = 1000.0  # horseshoe length in units of the largest lattice extent
+TRIM_MAX_ALPHA = float(np.deg2rad(30.0))  # rad; |AoA| above this is reported as no trim
+TRIM_IMPLAUSIBLE = 3  # trim result code: Newton converged to |alpha| > TRIM_MAX_ALPHA
 
 
 def freestream_a(u_inf, alpha, beta=0.0) -> Float[Array, "3"]:
@@ -162,7 +164,8 @@ class TrimSolution(eqx.Module):
     :func:`rigid_body_resultant` of the structural residual (zero at trim).
     ``residual_norm``: max-norm of the whole trim residual (structural equilibrium in N, N m
     and the balance) at the returned state. ``result``: ``NEWTON_SUCCESS`` (0),
-    ``NEWTON_MAX_STEPS_REACHED`` (1) or ``NEWTON_NONFINITE`` (2).
+    ``NEWTON_MAX_STEPS_REACHED`` (1), ``NEWTON_NONFINITE`` (2) or ``TRIM_IMPLAUSIBLE`` (3:
+    converged to ``|alpha| > 30 deg``, outside the attached-flow range: no trim).
     """
 
     q: Float[Array, "n 6"]
@@ -306,7 +309,8 @@ def trim(model: AeroelasticModel, u_inf, *, alpha0=0.05, elevator0=0.0, thrust0=
     if not isinstance(sol.converged, jax.core.Tracer):
         if not bool(sol.converged):
             raise RuntimeError(_TRIM_FAILED.format(
-                detail=f" (result {int(sol.result)}: 1 max_steps reached, 2 non-finite; "
+                detail=f" (result {int(sol.result)}: 1 max_steps reached, 2 non-finite, 3 a "
+                       f"root with |alpha| > 30 deg; "
                        f"residual max-norm {float(sol.residual_norm):.3e})"))
         return sol
     jax.lax.cond(sol.converged, lambda: None,
@@ -348,9 +352,14 @@ def _trim_jit(model, u_inf, *, alpha0, elevator0, thrust0, q0, max_steps, n_load
     balance = _trim_residual_given_aero(sol.x, aero, args, 1.0)[0][-3:]
     e_l = jnp.stack([-jnp.sin(alpha), 0.0, jnp.cos(alpha)])
     e_d = jnp.stack([jnp.cos(alpha), 0.0, jnp.sin(alpha)])
+    # A root outside the attached-flow range of the (inviscid) VLM is not a level-flight trim
+    # (e.g. a Newton path that wandered to alpha = 4.7 rad below the stall speed).
+    plausible = jnp.abs(alpha) <= TRIM_MAX_ALPHA
+    converged = sol.converged & plausible
+    result = jnp.where(sol.converged & ~plausible, TRIM_IMPLAUSIBLE, sol.result)
     return TrimSolution(q, alpha, elevator, thrust, controls, aero, loads.force_a @ e_l,
-                        loads.force_a @ e_d, residual_norm, sol.n_steps, sol.converged,
-                        balance, sol.result)
+                        loads.force_a @ e_d, residual_norm, sol.n_steps, converged,
+                        balance, result)
 
 
 class WingSummary(eqx.Module):

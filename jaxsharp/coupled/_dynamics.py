@@ -1,0 +1,378 @@
+"""Nonlinear time marching of the coupled aircraft (or clamped wing): UVLM + Newmark beam.
+
+One pure step ``t -> t + dt`` (DESIGN.md §5):
+
+1. the structure at ``t + dt`` is predicted (weak coupling: Newmark predictor
+   ``q + dt q_dot + dt^2/2 q_ddot``, rigid body likewise) or taken from the previous
+   sub-iteration (strong coupling);
+2. the lattice (Eq. 12) and its vertex velocities relative to A follow from that structure and
+   the control inputs; the air moves relative to A with ``u_inf_a - v_a - w_a x r`` plus the gust
+   field (evaluated in G along the flight path);
+3. one UVLM step from the aerodynamic state at ``t`` gives the panel forces at ``t + dt``, mapped
+   to nodal forces and moments (Eq. 13, virtual work);
+4. one implicit Newmark step of the (free-flying) beam with those aerodynamic loads (dead, in A),
+   the propellers' thrust (follower) and gravity (rotating with the attitude).
+
+With ``n_subiterations = k > 0`` (strong coupling) steps 2-4 are repeated ``k`` more times, each
+from the same state at ``t`` with the latest structure at ``t + dt``, so the aerodynamic and
+structural states at ``t + dt`` agree; the last change of the structure is reported.
+
+Everything is a pure function of arrays, marched with ``lax.scan`` and checkpointed per step, so
+any output is differentiable in forward and reverse mode with respect to the model, the initial
+state, the inputs and the gust (the beam step by the implicit function theorem, the UVLM step
+directly).
+
+Clamped models (``model.free_flying = False``) stand in a wind tunnel: the free stream
+``u_inf_a`` blows over a structure fixed at its clamped nodes, A = G.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from ..beam import (
+    DynamicState,
+    Newmark,
+    element_strains,
+    initial_state,
+    newmark_solve,
+    reference_state,
+)
+from ..beam._dynamics import RESULT_SUCCESS
+from ..rigid import euler_angles, position_g_step, quat_ga_step
+from ..rotation import euler_to_quat, quat_to_dcm
+from ..uvlm import FlowConditions, PrescribedWake, UVLMState, init_state, uvlm_step
+from ..uvlm._wake import WakeConvection
+from ._mapping import nodal_aero_loads
+from ._model import AeroelasticModel, lattice, structural_loads
+
+__all__ = [
+    "CoupledSettings",
+    "CoupledState",
+    "CoupledOutputs",
+    "CoupledSolution",
+    "coupled_initial_state",
+    "coupled_step",
+    "coupled_simulate",
+    "trimmed_initial_state",
+]
+
+
+class CoupledSettings(eqx.Module):
+    """Strategy of the coupled march (static except the Newmark arrays).
+
+    ``newmark``: beam integrator (its ``free_flying`` must match the model); ``wake``: UVLM wake
+    convection (prescribed, free or frozen); ``n_subiterations``: 0 = weak (loose) coupling, k > 0
+    = strong coupling with k extra aero-structure passes per step; ``m_wake``: wake rows (fixed
+    wake length ``m_wake U dt``).
+    """
+
+    newmark: Newmark
+    wake: WakeConvection = eqx.field(static=True)
+    n_subiterations: int = eqx.field(static=True)
+    m_wake: int = eqx.field(static=True)
+
+    def __init__(self, newmark: Newmark | None = None, *, wake: WakeConvection | None = None,
+                 n_subiterations: int = 0, m_wake: int = 40, free_flying: bool = True):
+        self.newmark = (Newmark(free_flying=free_flying, reference_node=0) if newmark is None
+                        else newmark)
+        self.wake = PrescribedWake() if wake is None else wake
+        self.n_subiterations = int(n_subiterations)
+        self.m_wake = int(m_wake)
+        if self.n_subiterations < 0:
+            raise ValueError(f"CoupledSettings.n_subiterations must be >= 0, got "
+                             f"{self.n_subiterations}.")
+        if self.m_wake < 1:
+            raise ValueError(f"CoupledSettings.m_wake (wake rows) must be >= 1, got "
+                             f"{self.m_wake}.")
+
+
+class CoupledState(eqx.Module):
+    """State of the coupled system at one time: the beam (:class:`~jaxsharp.beam.DynamicState`,
+    incl. rigid-body velocities, attitude ``quat_ga`` and ``position_g``), the UVLM
+    (:class:`~jaxsharp.uvlm.UVLMState`, in A) and the control deflections ``controls`` (c,) rad
+    at that time (their rate over a step moves the lattice)."""
+
+    beam: DynamicState
+    aero: UVLMState
+    controls: Float[Array, " c"]
+
+
+class CoupledOutputs(eqx.Module):
+    """Outputs recorded per step (at ``t + dt``), all SI, in A unless named ``_g``.
+
+    ``time`` s; ``position_g`` (3,) m (flight path); ``euler`` (3,) rad (roll, pitch, yaw);
+    ``v_a`` m/s, ``w_a`` rad/s (3,) body velocities; ``q`` (n, 6) nodal DOFs; ``tip_deflection``
+    m (z_a of ``tip_node`` above its reference); ``root_moment_b`` (3,) N m internal moment
+    (torsion, bending about y_b, bending about z_b) of ``root_element`` from its strains;
+    ``aero_force_a``, ``aero_moment_a`` (3,) total aerodynamic force and moment about the origin
+    of A; ``lift`` N; ``controls`` (c,) rad; ``thrust`` (p,) N; ``newton_result``,
+    ``newton_steps`` of the beam step; ``coupling_change`` m: the largest nodal displacement
+    change in the last strong-coupling pass (0 for weak coupling).
+    """
+
+    time: Float[Array, ""]
+    position_g: Float[Array, "3"]
+    euler: Float[Array, "3"]
+    v_a: Float[Array, "3"]
+    w_a: Float[Array, "3"]
+    q: Float[Array, "n 6"]
+    tip_deflection: Float[Array, ""]
+    root_moment_b: Float[Array, "3"]
+    aero_force_a: Float[Array, "3"]
+    aero_moment_a: Float[Array, "3"]
+    lift: Float[Array, ""]
+    controls: Float[Array, " c"]
+    thrust: Float[Array, " p"]
+    newton_result: Int[Array, ""]
+    newton_steps: Int[Array, ""]
+    coupling_change: Float[Array, ""]
+
+
+class CoupledSolution(eqx.Module):
+    """:func:`coupled_simulate` result: ``final`` state and ``outputs`` stacked over steps."""
+
+    final: CoupledState
+    outputs: CoupledOutputs
+
+
+# ------------------------------------------------------------------------------------------------
+# Helpers
+# ------------------------------------------------------------------------------------------------
+
+
+def _monitor(model: AeroelasticModel):
+    """(tip node, root element) of the surface named 'wing' (or of the first surface), from
+    static connectivity only: its last attached node (the starboard tip: surfaces run from port
+    to starboard, or from the root outward), and the element joining the reference (or first
+    clamped) node to the next node of that surface towards the tip."""
+    names = [s.name for s in model.surfaces]
+    nodes = list(model.surfaces[names.index("wing")].nodes if "wing" in names
+                 else model.surfaces[0].nodes)
+    tip = int(nodes[-1])
+    root = model.reference_node if model.free_flying else int(model.beam.clamped_nodes[0])
+    en = np.asarray(model.beam.element_nodes)
+    root_element = 0
+    if root in nodes and nodes.index(root) + 1 < len(nodes):
+        nxt = nodes[nodes.index(root) + 1]
+        hits = [e for e in range(len(en)) if set(en[e].tolist()) == {root, nxt}]
+        root_element = int(hits[0]) if hits else 0
+    return tip, root_element
+
+
+def _flow(model: AeroelasticModel, beam: DynamicState, u_inf_a, field):
+    c_ga = quat_to_dcm(beam.quat_ga)
+    if model.free_flying:
+        return FlowConditions(u_inf_a, beam.v_a, beam.w_a, c_ga, beam.position_g, field)
+    return FlowConditions(u_inf_a, None, None, None, None, field)
+
+
+def _predict(beam: DynamicState, dt) -> DynamicState:
+    """Second-order Taylor predictor of the beam state at ``t + dt`` (weak coupling)."""
+    q = beam.q + dt * beam.q_dot + 0.5 * dt**2 * beam.q_ddot
+    q_dot = beam.q_dot + dt * beam.q_ddot
+    v_a = beam.v_a + dt * beam.v_a_dot
+    w_a = beam.w_a + dt * beam.w_a_dot
+    quat = quat_ga_step(beam.quat_ga, beam.w_a, w_a, dt)
+    pos = position_g_step(beam.position_g, beam.quat_ga, quat, beam.v_a, v_a, dt)
+    return DynamicState(q, q_dot, beam.q_ddot, v_a, w_a, beam.v_a_dot, beam.w_a_dot, quat, pos)
+
+
+def _check(model: AeroelasticModel, settings: CoupledSettings):
+    if settings.newmark.free_flying != model.free_flying:
+        raise ValueError(f"CoupledSettings.newmark.free_flying = {settings.newmark.free_flying} "
+                         f"but model '{model.name}' has free_flying = {model.free_flying}; build"
+                         " the settings with CoupledSettings(free_flying=model.free_flying).")
+    if model.free_flying and settings.newmark.reference_node != model.reference_node:
+        raise ValueError("CoupledSettings.newmark.reference_node must equal "
+                         f"model.reference_node ({model.reference_node}).")
+
+
+# ------------------------------------------------------------------------------------------------
+# The step
+# ------------------------------------------------------------------------------------------------
+
+
+def _aero_structure_pass(model, state, beam_next, controls, thrust, dt, settings, u_inf_a,
+                         field, gravity_g):
+    """UVLM step on the structure ``beam_next`` at t + dt, then the beam step with its loads."""
+    controls_dot = (controls - state.controls) / dt
+    lat, vel = lattice(model, beam_next.q, beam_next.q_dot, controls, controls_dot)
+    flow = _flow(model, beam_next, u_inf_a, field)
+    aero, loads = uvlm_step(lat, vel, flow, state.aero, dt, model.rho, wake=settings.wake,
+                            core_radius=model.core_radius, throw=False)
+    nodal = nodal_aero_loads(model.surfaces, model.beam.n_nodes, beam_next.q, lat,
+                             loads.panel_force_a)
+    beam_loads = structural_loads(model, nodal, thrust, jnp.zeros(3))
+    beam, stats = newmark_solve(model.beam, state.beam, beam_loads, dt, settings.newmark,
+                                gravity_g)
+    return beam, aero, loads, stats
+
+
+def coupled_step(model: AeroelasticModel, state: CoupledState, controls, thrust, dt,
+                 settings: CoupledSettings, *, u_inf_a=None, field=None
+                 ) -> tuple[CoupledState, CoupledOutputs]:
+    """One coupled step ``t -> t + dt`` (s) (module docstring).
+
+    ``controls`` (c,) rad and ``thrust`` (p,) N at ``t + dt``; ``u_inf_a`` (3,) m/s: steady
+    wind relative to G expressed in A (default zero for an aircraft flying in still air; the
+    wind-tunnel free stream for a clamped model); ``field``: gust field in G (a
+    :mod:`jaxsharp.gust` module) or None. Returns the new state and the outputs at ``t + dt``.
+    Failures (beam Newton, non-finite circulation) are reported in the outputs, never silent:
+    :func:`coupled_simulate` raises on them unless ``throw=False``.
+    """
+    _check(model, settings)
+    dt = jnp.asarray(dt, jnp.float64)
+    controls = jnp.asarray(controls, jnp.float64).reshape(model.n_controls)
+    thrust = jnp.asarray(thrust, jnp.float64).reshape(model.n_thrust)
+    u_inf_a = jnp.zeros(3) if u_inf_a is None else jnp.asarray(u_inf_a, jnp.float64)
+    gravity_g = jnp.stack([0.0, 0.0, -model.gravity])
+
+    beam, aero, loads, stats = _aero_structure_pass(
+        model, state, _predict(state.beam, dt), controls, thrust, dt, settings, u_inf_a, field,
+        gravity_g)
+    change = jnp.zeros(())
+    if settings.n_subiterations:
+        def body(_, carry):
+            beam_k, _, _, _, _ = carry
+            out = _aero_structure_pass(model, state, beam_k, controls, thrust, dt, settings,
+                                       u_inf_a, field, gravity_g)
+            return (*out, jnp.max(jnp.abs(out[0].q[:, :3] - beam_k.q[:, :3])))
+
+        beam, aero, loads, stats, change = jax.lax.fori_loop(
+            0, settings.n_subiterations, body, (beam, aero, loads, stats, change))
+
+    new = CoupledState(beam, aero, controls)
+    return new, _outputs(model, new, loads, thrust, stats, change)
+
+
+def _outputs(model, state: CoupledState, loads, thrust, stats, change) -> CoupledOutputs:
+    tip, root_element = _monitor(model)
+    b = state.beam
+    ref = reference_state(model.beam)
+    strain = element_strains(model.beam, b.q)[root_element]
+    moment_b = (model.beam.stiffness[root_element] @ strain)[3:]
+    ok = jnp.all(jnp.isfinite(loads.force_a))
+    result = jnp.where(ok, stats.result, 2)
+    return CoupledOutputs(state.aero.time, b.position_g, euler_angles(b.quat_ga), b.v_a, b.w_a,
+                          b.q, b.q[tip, 2] - ref[tip, 2], moment_b, loads.force_a,
+                          loads.moment_a, loads.lift, state.controls, thrust, result,
+                          stats.steps, change)
+
+
+# ------------------------------------------------------------------------------------------------
+# Initial states and the march
+# ------------------------------------------------------------------------------------------------
+
+
+@eqx.filter_jit
+def coupled_initial_state(model: AeroelasticModel, dt, settings: CoupledSettings, *, q=None,
+                          q_dot=None, v_a=None, w_a=None, quat_ga=None, position_g=None,
+                          controls=None, thrust=None, u_inf_a=None, field=None,
+                          steady_wake: bool = True) -> CoupledState:
+    """Coupled state at t = 0: the beam at ``q`` (default: reference) with structural rates
+    ``q_dot`` (default zero; a velocity perturbation excites modes without an incompatible
+    strain), body velocities ``v_a, w_a`` (A) and attitude ``quat_ga``; the UVLM on a straight
+    wake of ``settings.m_wake`` rows with the steady solution on it (``steady_wake=True``) or
+    zero circulation (impulsive start). The beam accelerations solve the equations of motion
+    with gravity, ``thrust`` (p,) N and the steady aerodynamic loads on the initial shape (zero
+    loads for an impulsive start), so a trimmed state starts at rest in A."""
+    from ._static import steady_loads
+
+    _check(model, settings)
+    controls = jnp.zeros(model.n_controls) if controls is None else jnp.asarray(
+        controls, jnp.float64)
+    thrust = jnp.zeros(model.n_thrust) if thrust is None else jnp.asarray(thrust, jnp.float64)
+    u_inf_a = jnp.zeros(3) if u_inf_a is None else jnp.asarray(u_inf_a, jnp.float64)
+    q = reference_state(model.beam) if q is None else jnp.asarray(q, jnp.float64)
+    v0 = jnp.zeros(3) if v_a is None else jnp.asarray(v_a, jnp.float64)
+    if steady_wake:
+        aero_nodal, _ = steady_loads(model, q, u_inf_a - v0, controls)
+    else:
+        aero_nodal = jnp.zeros((model.beam.n_nodes, 6))
+    loads = structural_loads(model, aero_nodal, thrust, jnp.zeros(3))
+    beam0 = initial_state(model.beam, settings.newmark, loads, q=q, q_dot=q_dot, v_a=v_a, w_a=w_a,
+                          quat_ga=quat_ga, position_g=position_g,
+                          gravity_g=jnp.stack([0.0, 0.0, -model.gravity]))
+    lat, vel = lattice(model, beam0.q, None, controls, None)
+    flow = _flow(model, beam0, u_inf_a, field)
+    aero = init_state(lat, flow, dt, settings.m_wake, steady=steady_wake,
+                      core_radius=model.core_radius)
+    return CoupledState(beam0, aero, controls)
+
+
+def trimmed_initial_state(model: AeroelasticModel, trim_solution, dt, settings: CoupledSettings,
+                          u_inf) -> CoupledState:
+    """Coupled state in trimmed level flight at speed ``u_inf`` (m/s) from a
+    :class:`~jaxsharp.coupled.TrimSolution`: body attitude pitched by the trimmed AoA, body
+    velocity ``v_a = -U (cos alpha, 0, sin alpha)`` (flying forward, still air), the trimmed
+    deformation and controls, and the steady UVLM solution on a straight wake."""
+    alpha = trim_solution.alpha
+    v_a = -jnp.asarray(u_inf, jnp.float64) * jnp.stack([jnp.cos(alpha), 0.0, jnp.sin(alpha)])
+    quat = euler_to_quat(jnp.stack([0.0, alpha, 0.0]))
+    thrust = trim_solution.thrust * jnp.ones(model.n_thrust)
+    return coupled_initial_state(model, dt, settings, q=trim_solution.q, v_a=v_a,
+                                 quat_ga=quat, controls=trim_solution.controls, thrust=thrust)
+
+
+def coupled_simulate(model: AeroelasticModel, state0: CoupledState, dt, n_steps: int,
+                     settings: CoupledSettings, *, controls=None, thrust=None,
+                     policy: Callable | None = None, u_inf_a=None, field=None,
+                     throw: bool = True, checkpoint: bool = True) -> CoupledSolution:
+    """March ``n_steps`` coupled steps of ``dt`` (s) with ``lax.scan``.
+
+    Inputs per step, at ``t + dt``: ``controls`` (n_steps, c) rad and ``thrust`` (n_steps, p) N
+    (or (c,), (p,) held constant; default: the state's controls and zero thrust), or a
+    ``policy(t_next, state, outputs_prev) -> (controls, thrust)`` (closed loop, any pure JAX
+    function; ``outputs_prev`` are the outputs of the previous step, those of a zero step at the
+    start). ``throw``: raise (``eqx.error_if``) when a step fails (beam Newton not converged or
+    non-finite aerodynamics); otherwise the failure is in ``outputs.newton_result``.
+    """
+    _check(model, settings)
+    n_steps = int(n_steps)
+    dt = jnp.asarray(dt, jnp.float64)
+    c_hist = _history(state0.controls if controls is None else controls, n_steps,
+                      model.n_controls, "controls")
+    t_hist = _history(jnp.zeros(model.n_thrust) if thrust is None else thrust, n_steps,
+                      model.n_thrust, "thrust")
+
+    def step(state, u_c, u_t, out_prev):
+        if policy is not None:
+            u_c, u_t = policy(state.aero.time + dt, state, out_prev)
+        return coupled_step(model, state, u_c, u_t, dt, settings, u_inf_a=u_inf_a, field=field)
+
+    if checkpoint:
+        step = eqx.filter_checkpoint(step)
+
+    def body(carry, inp):
+        state, out_prev = carry
+        nxt, out = step(state, *inp, out_prev)
+        if throw:
+            nxt = eqx.error_if(nxt, out.newton_result != RESULT_SUCCESS,
+                               "coupled_simulate: a step failed (beam Newton not converged or "
+                               "non-finite aerodynamic loads); reduce dt, check the inputs, or "
+                               "pass throw=False and inspect outputs.newton_result.")
+        return (nxt, out), out
+
+    out0 = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), jax.eval_shape(
+        lambda: coupled_step(model, state0, c_hist[0], t_hist[0], dt, settings,
+                             u_inf_a=u_inf_a, field=field)[1]))
+    (final, _), outs = jax.lax.scan(body, (state0, out0), (c_hist, t_hist), length=n_steps)
+    return CoupledSolution(final, outs)
+
+
+def _history(x, n_steps, width, name):
+    x = jnp.asarray(x, jnp.float64)
+    if x.ndim == 1:
+        x = jnp.broadcast_to(x, (n_steps, width))
+    if x.shape != (n_steps, width):
+        raise ValueError(f"coupled_simulate: {name} must have shape ({width},) or "
+                         f"({n_steps}, {width}); got {x.shape}.")
+    return x
+

@@ -1,0 +1,103 @@
+"""Nonlinear coupled time marching (UVLM + Newmark beam): flutter of the Patil wing by time
+marching below and above the flutter speed, weak against strong coupling, input validation.
+
+The Patil wing (8 elements, M = 8 chordwise panels, U dt = c / 8, 96 wake rows = 12 chords)
+starts undeformed at zero incidence with a twist-rate perturbation; the response is the tip twist.
+Reference flutter speed 32.21 m/s (REFERENCES.md); the march must decay at 24 m/s (25 % below)
+and grow at 36 m/s (12 % above, still below divergence at 37.3 m/s). M = 8 is needed: with
+M = 4 the UVLM's unsteady pitching moment about mid-chord carries a first-order phase error
+(about 0.9 / M, see tests/test_uvlm_unsteady.py) that leaves the torsion mode under-damped, and
+the march grows already at 12-24 m/s.
+"""
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsharp.cases import patil_wing
+from jaxsharp.coupled import (
+    CoupledSettings,
+    coupled_initial_state,
+    coupled_simulate,
+    freestream_a,
+)
+
+M_CHORD = 8
+N_STEPS = 480
+
+
+def _model():
+    return patil_wing(n_elements=8, m_chordwise=M_CHORD)
+
+
+def _twist_rate(model):
+    s = model.beam.node_positions_a[:, 1]
+    return jnp.zeros((model.beam.n_nodes, 6)).at[:, 4].set(0.05 * s / 16.0)
+
+
+def _march(model, u, n_steps, n_subiterations):
+    settings = CoupledSettings(free_flying=False, m_wake=12 * M_CHORD,
+                               n_subiterations=n_subiterations)
+    dt = 1.0 / M_CHORD / u
+    u_inf = freestream_a(u, 0.0)
+    s0 = coupled_initial_state(model, dt, settings, q_dot=_twist_rate(model), u_inf_a=u_inf)
+    return coupled_simulate(model, s0, dt, n_steps, settings, u_inf_a=u_inf, throw=False)
+
+
+@eqx.filter_jit
+def _weak(model, u):
+    return _march(model, u, N_STEPS, 0).outputs
+
+
+@pytest.fixture(scope="module")
+def weak_runs():
+    model = _model()
+    return model, {u: _weak(model, jnp.asarray(u)) for u in (24.0, 36.0)}
+
+
+def _envelope(x, n_windows=6):
+    w = len(x) // n_windows
+    return np.array([np.ptp(x[i * w:(i + 1) * w]) for i in range(n_windows)])
+
+
+def test_patil_flutter_by_time_marching(weak_runs):
+    # Tip twist peak-to-peak over six windows of 80 steps (0.42 s at 24 m/s, 0.28 s at 36):
+    # measured 0.0029 -> 0.0015 rad at 24 m/s (decay) and 0.0042 -> 0.103 rad at 36 m/s
+    # (growth x25). Bounds: the last window below 0.8x the first (decay) / above 5x (growth).
+    _, runs = weak_runs
+    for u, out in runs.items():
+        assert np.all(np.asarray(out.newton_result) == 0), u
+        assert np.all(np.isfinite(np.asarray(out.q)))
+    below = _envelope(np.asarray(runs[24.0].q[:, -1, 4]))
+    above = _envelope(np.asarray(runs[36.0].q[:, -1, 4]))
+    print("tip twist envelope 24 m/s", below, "36 m/s", above)
+    assert below[-1] < 0.8 * below[0]
+    assert above[-1] > 5.0 * above[0]
+    assert np.all(np.diff(above) > 0)  # monotone growth above the flutter speed
+
+
+def test_weak_and_strong_coupling_agree(weak_runs):
+    # 40 steps at 24 m/s (U dt = c / 8): the loosely coupled march (loads from the Newmark
+    # predictor) and the strongly coupled one (3 sub-iterations, aero and structure consistent
+    # at every step) agree to a small fraction of the response amplitude (bound 5 %), and the
+    # last sub-iteration moved the structure by less than 1e-6 m (converged coupling).
+    model, runs = weak_runs
+    strong = eqx.filter_jit(lambda m, u: _march(m, u, 40, 3).outputs)(model, jnp.asarray(24.0))
+    tw_weak = np.asarray(runs[24.0].q[:40, -1, 4])
+    tw_strong = np.asarray(strong.q[:, -1, 4])
+    diff = np.abs(tw_weak - tw_strong).max() / np.abs(tw_strong).max()
+    print(f"weak vs strong: max twist difference {diff:.2e} of the amplitude; last pass moved "
+          f"{float(np.max(strong.coupling_change)):.1e} m")
+    assert diff < 0.05
+    assert float(np.max(strong.coupling_change)) < 1e-6
+
+
+def test_bad_settings_are_clear_errors():
+    model = _model()
+    with pytest.raises(ValueError, match="free_flying"):
+        _ = coupled_initial_state(model, 0.01, CoupledSettings(free_flying=True))
+    with pytest.raises(ValueError, match="n_subiterations"):
+        CoupledSettings(n_subiterations=-1)
+    with pytest.raises(ValueError, match="m_wake"):
+        CoupledSettings(m_wake=0)
