@@ -20,11 +20,8 @@ from jaxsharp.beam import _dynamics as bd
 from jaxsharp.beam import _model as bm
 from jaxsharp.beam._energy import mass_matrix, tangent_stiffness
 
-# The whole module is excluded from the default run for now: every test compiles the Newmark
-# Newton Jacobian built by nested AD (coloured jvps + rigid vjps), 1-4 minutes each on 2 cores,
-# which would take the default suite far past its budget. Tracked in issue 2 (element-wise
-# dynamic tangent); run with `pytest -m slow tests/test_beam_dynamics.py`.
-pytestmark = pytest.mark.slow
+# The Newton matrix is assembled element by element (per-element jacfwd blocks, scatter-added),
+# so each test compiles one small kernel per group; the longest checks stay marked slow.
 
 
 def free_beam(n_elements=4, ea=1e5, lumped=False):
@@ -59,10 +56,10 @@ def loaded(model):
 # ------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("free_flying", [False, True])
-def test_coloured_jacobian_matches_jacfwd(free_flying):
-    # The Newton matrix from compressed jvps (+ rigid rows by vjp) equals jax.jacfwd of the
-    # step residual to round-off: same derivatives, only compressed (rtol 1e-10). With a lumped
+@pytest.mark.parametrize("free_flying", [pytest.param(False, marks=pytest.mark.slow), True])
+def test_elementwise_jacobian_matches_jacfwd(free_flying):
+    # The Newton matrix assembled from per-element / per-node jacfwd blocks equals jax.jacfwd of
+    # the whole step residual to round-off (rtol 1e-10): same derivatives. With a lumped
     # mass, follower and dead loads, gravity at a tilted attitude, damping of both kinds.
     model = free_beam(5, lumped=True)
     if not free_flying:
@@ -80,7 +77,7 @@ def test_coloured_jacobian_matches_jacfwd(free_flying):
     layout = bd._layout(model, settings)
     x = bd._unknowns(layout, state) + 0.1 * jnp.sin(jnp.arange(layout.n))
     fn = lambda y: bd._step_residual(y, model, state, loads, dt, settings, gravity)  # noqa: E731
-    jac = bd._sparse_jacobian(layout, fn, x)[1]
+    jac = bd._step_jacobian(x, model, state, loads, dt, settings, gravity)[1]
     ref = jax.jacfwd(fn)(x)
     np.testing.assert_allclose(jac, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
     np.testing.assert_allclose(bd.newmark_tangent(model, state, loads, dt, settings, gravity),
@@ -188,16 +185,19 @@ def free_flight_run():
     model = free_beam(4, lumped=True)
     settings = bd.Newmark(free_flying=True, reference_node=2)
     state = vibrating_spinning_state(model, settings)
-    sol = jax.jit(lambda s: bd.simulate(model, s, bm.zero_loads(model), 0.01, 1000,
+    sol = jax.jit(lambda s: bd.simulate(model, s, bm.zero_loads(model), 0.002, 2000,
                                         settings))(state)
     return model, sol
 
 
-@pytest.mark.slow  # compile + run ~2-5 min on the shared 2-core machine
 def test_free_flying_energy_conservation(free_flight_run):
     # Undamped average acceleration conserves energy exactly for linear systems; for this
-    # nonlinear free-flying beam (spin 1.1 rad/s plus elastic vibration, 1000 steps = 10 s =
-    # ~1.8 turns) the drift stays at the time-discretisation level: bound 1e-4 relative.
+    # nonlinear free-flying beam (spin 1.1 rad/s plus elastic vibration, 2000 steps = 4 s,
+    # ~0.7 turn) the energy error stays at the time-discretisation level: bound 1e-4 relative
+    # (measured 5.9e-5). dt = 2 ms resolves the bending modes; at dt = 10 ms the unresolved
+    # axial/shear modes (omega dt ~ 5-45) of this nonlinear beam make undamped trapezoidal
+    # Newmark gain energy and blow up after ~500 steps (a known property of the trapezoidal
+    # rule in nonlinear elastodynamics); numerical_damping > 0 removes that.
     model, sol = free_flight_run
     energy = np.asarray(jax.vmap(lambda s: bd.total_energy(model, s))(sol.states))
     drift = np.abs(energy / energy[0] - 1).max()
@@ -206,11 +206,11 @@ def test_free_flying_energy_conservation(free_flight_run):
     assert np.all(np.asarray(sol.stats.result) == 0)
 
 
-@pytest.mark.slow  # compile + run ~2-5 min on the shared 2-core machine
 def test_free_flying_momentum_conservation(free_flight_run):
     # No external load: p_g and h_g (about the origin of G) are constant in the continuous
-    # problem. Newmark conserves them to O(dt^2): bounds 1e-3 relative (linear) and 1e-2
-    # relative (angular, includes the trapezoidal flight path) over 10 s at dt = 0.01 s.
+    # problem. Newmark conserves them to O(dt^2): bounds 1e-3 relative (linear, measured
+    # 7.4e-5) and 1e-2 relative (angular, includes the trapezoidal flight path; measured
+    # 5.3e-4) over 4 s at dt = 2 ms.
     model, sol = free_flight_run
     mom = np.asarray(jax.vmap(lambda s: bd.momentum_g(model, s))(sol.states))
     p0, h0 = np.linalg.norm(mom[0, :3]), np.linalg.norm(mom[0, 3:])
@@ -261,6 +261,7 @@ def test_spinning_stiff_body_conserves_angular_momentum():
 # ------------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # eager (plain) Newton loops: ~4 min on the loaded 2-core machine
 def test_jit_matches_plain_and_vmap_matches_loop():
     model = free_beam(3)
     settings = bd.Newmark(free_flying=True, reference_node=1)
@@ -333,6 +334,7 @@ def test_rescale_rotations_keeps_rotation_and_angular_velocity():
         np.testing.assert_allclose(wd1, wd0, atol=1e-12)
 
 
+@pytest.mark.slow  # compiles two step programs: ~2 min on the loaded 2-core machine
 def test_no_retrace_and_bad_input():
     model = free_beam(2)
     settings = bd.Newmark(free_flying=True, reference_node=1)

@@ -61,12 +61,12 @@ from jaxtyping import Array, ArrayLike, Float, Int
 from ..rigid import position_g_step, quat_ga_step
 from ..rotation import crv_rescale, crv_tangent_inv, crv_to_dcm, quat_to_dcm
 from ._energy import (
-    external_forces,
-    internal_forces,
     kinetic_energy,
     potential_energy_gravity,
     strain_energy,
+    tangent_stiffness,
 )
+from ._eom import eom_jacobian, eom_residual
 from ._model import BeamLoads, BeamModel, reference_state
 
 __all__ = [
@@ -92,6 +92,7 @@ __all__ = [
 RESULT_SUCCESS = 0
 RESULT_MAX_STEPS = 1
 RESULT_NONFINITE = 2
+_FLOOR = 1e3  # accepted round-off floor of the Newton update, in units of the tolerance
 
 
 # ------------------------------------------------------------------------------------------------
@@ -211,62 +212,27 @@ class DynamicsSolution(eqx.Module):
 
 
 class _Layout:
-    """Free DOFs and sparse-Jacobian compression data (numpy, computed at trace time)."""
+    """Free DOFs of a Newmark problem (numpy, computed at trace time): the unknowns are the
+    accelerations of the free nodes (node order) and, in free flight, the rigid-body ``nu_dot``.
+    ``dofs`` indexes them in the full ordering of ``_eom`` (6 per node, then 6 rigid-body)."""
 
-    def __init__(self, n_nodes, element_nodes, fixed_nodes, n_rigid):
-        en = np.asarray(element_nodes)
+    def __init__(self, n_nodes, fixed_nodes, n_rigid):
         fixed = np.zeros(n_nodes, bool)
         fixed[list(fixed_nodes)] = True
         self.n_nodes = n_nodes
         self.fixed_nodes = tuple(sorted(fixed_nodes))
         self.free_nodes = np.nonzero(~fixed)[0]
         self.node_mask = ~fixed
-        nfn = len(self.free_nodes)
-        self.n_struct = 6 * nfn
+        self.n_struct = 6 * len(self.free_nodes)
         self.n_rigid = n_rigid
         self.n = self.n_struct + n_rigid
-        index = -np.ones(n_nodes, int)
-        index[self.free_nodes] = np.arange(nfn)
-        # node adjacency (sharing an element), including the node itself
-        adj = [{i} for i in range(n_nodes)]
-        for a, b in en:
-            adj[a].add(int(b))
-            adj[b].add(int(a))
-        # distance-2 colouring of the free nodes: two columns of one colour never touch one row
-        color = -np.ones(n_nodes, int)
-        for s in self.free_nodes:
-            taken = {color[t] for r in adj[s] for t in adj[r] if color[t] >= 0}
-            c = 0
-            while c in taken:
-                c += 1
-            color[s] = c
-        self.n_colors = int(color[self.free_nodes].max()) + 1 if nfn else 0
-        seeds = np.zeros((6 * self.n_colors + n_rigid, self.n))
-        for s in self.free_nodes:
-            for k in range(6):
-                seeds[6 * color[s] + k, 6 * index[s] + k] = 1.0
-        for j in range(n_rigid):
-            seeds[6 * self.n_colors + j, self.n_struct + j] = 1.0
-        self.seeds = seeds
-        rows, cols, src_seed, src_row = [], [], [], []
-        ii, kk = np.meshgrid(np.arange(6), np.arange(6), indexing="ij")
-        for r in self.free_nodes:
-            for s in sorted(adj[r]):
-                if fixed[s]:
-                    continue
-                rows.append(6 * index[r] + ii)
-                cols.append(6 * index[s] + kk)
-                src_seed.append(6 * color[s] + kk)
-                src_row.append(6 * index[r] + ii)
-        cat = lambda x: np.concatenate([np.ravel(v) for v in x]) if x else np.zeros(0, int)  # noqa: E731
-        self.rows, self.cols = cat(rows), cat(cols)
-        self.src_seed, self.src_row = cat(src_seed), cat(src_row)
+        struct = (6 * self.free_nodes[:, None] + np.arange(6)).reshape(-1)
+        self.dofs = np.concatenate([struct, 6 * n_nodes + np.arange(n_rigid)]).astype(int)
 
 
 @functools.lru_cache(maxsize=64)
-def _layout_cached(n_nodes, element_nodes_key, fixed_nodes, n_rigid):
-    en = np.asarray(element_nodes_key, int).reshape(-1, 2)
-    return _Layout(n_nodes, en, fixed_nodes, n_rigid)
+def _layout_cached(n_nodes, fixed_nodes, n_rigid):
+    return _Layout(n_nodes, fixed_nodes, n_rigid)
 
 
 def _layout(model: BeamModel, settings: Newmark) -> _Layout:
@@ -286,9 +252,7 @@ def _layout(model: BeamModel, settings: Newmark) -> _Layout:
     if not fixed:
         raise ValueError("BeamModel.clamped_nodes is empty: a clamped-structure simulation needs "
                          "at least one clamped node (or use Newmark(free_flying=True)).")
-    key = tuple(int(i) for i in np.asarray(model.element_nodes).ravel())
-    return _layout_cached(model.n_nodes, key, tuple(sorted(fixed)),
-                          6 if settings.free_flying else 0)
+    return _layout_cached(model.n_nodes, tuple(sorted(fixed)), 6 if settings.free_flying else 0)
 
 
 def _to_full(layout: _Layout, x_struct, like):
@@ -308,13 +272,6 @@ def _length_scale(model: BeamModel) -> Float[Array, ""]:
 # ------------------------------------------------------------------------------------------------
 # Equations of motion
 # ------------------------------------------------------------------------------------------------
-
-
-def _effective_loads(loads: BeamLoads, quat_ga, gravity_g) -> BeamLoads:
-    if gravity_g is None:
-        return loads
-    g_a = loads.gravity_a + quat_to_dcm(quat_ga).T @ gravity_g
-    return eqx.tree_at(lambda l: l.gravity_a, loads, g_a)
 
 
 def rigid_resultants(model: BeamModel, q: Float[Array, "n 6"],
@@ -345,23 +302,16 @@ def equations_of_motion(model: BeamModel, q, q_dot, q_ddot, nu, nu_dot, loads: B
     unit CRV) on every node (rows of clamped nodes included: there they are the reactions'
     opposite), and the rigid-body residuals ``(force (N), moment (N m))`` in A.
     """
-    loads = _effective_loads(loads, quat_ga, gravity_g) if gravity_g is not None else loads
+    g_a = _gravity_a(loads, quat_ga, gravity_g)
+    return eom_residual(model, loads, q, q_dot, q_ddot, nu, nu_dot, g_a,
+                        settings.stiffness_damping)
 
-    def grad_t(q_, qd_, nu_):
-        return jax.grad(lambda a, b, c: kinetic_energy(model, a, b, c[:3], c[3:]),
-                        argnums=(0, 1, 2))(q_, qd_, nu_)
 
-    (dt_dq, dt_dqd, dt_dnu), (_, ddt_dqd, ddt_dnu) = jax.jvp(
-        grad_t, (q, q_dot, nu), (q_dot, q_ddot, nu_dot))
-    f_int, f_int_dot = jax.jvp(lambda x: internal_forces(model, x), (q,), (q_dot,))
-    q_ext = external_forces(model, loads, q)
-    r_q = ddt_dqd - dt_dq + f_int + settings.stiffness_damping * f_int_dot - q_ext
-    v, w = nu[:3], nu[3:]
-    p_v, p_w = dt_dnu[:3], dt_dnu[3:]
-    res = rigid_resultants(model, q, q_ext)
-    r_v = ddt_dnu[:3] + jnp.cross(w, p_v) - res[:3]
-    r_w = ddt_dnu[3:] + jnp.cross(w, p_w) + jnp.cross(v, p_v) - res[3:]
-    return r_q, jnp.concatenate([r_v, r_w])
+def _gravity_a(loads: BeamLoads, quat_ga, gravity_g):
+    """Gravity in A (m/s^2): ``loads.gravity_a`` plus ``C_ga^T gravity_g`` when given."""
+    if gravity_g is None:
+        return loads.gravity_a
+    return loads.gravity_a + quat_to_dcm(quat_ga).T @ gravity_g
 
 
 # ------------------------------------------------------------------------------------------------
@@ -414,21 +364,29 @@ def _step_residual(x, model, state, loads, dt, settings, gravity_g):
     return jnp.concatenate(parts)
 
 
-def _sparse_jacobian(layout: _Layout, fn, x):
-    """``(fn(x), dfn/dx)`` with the structural block from compressed jvps (graph colouring),
-    rigid columns from jvps and rigid rows from vjps."""
-    r, lin = jax.linearize(fn, x)
-    comp = jax.vmap(lin)(jnp.asarray(layout.seeds, x.dtype))  # (n_seeds, n)
-    jac = jnp.zeros((layout.n, layout.n), x.dtype)
-    jac = jac.at[layout.rows, layout.cols].set(comp[layout.src_seed, layout.src_row])
-    if layout.n_rigid:
-        ns = layout.n_struct
-        jac = jac.at[:, ns:].set(comp[6 * layout.n_colors:].T)
-        _, vjp = jax.vjp(fn, x)
-        eye = jnp.eye(layout.n, dtype=x.dtype)[ns:]
-        (rows,) = jax.vmap(vjp)(eye)
-        jac = jac.at[ns:, :].set(rows)
-    return r, jac
+def _step_jacobian(x, model, state, loads, dt, settings, gravity_g):
+    """``(residual, d residual / dx)`` (layout.n,), (layout.n, layout.n) of the step in the
+    unknown accelerations ``x``: the Newmark effective matrix ``M + gamma dt C + beta dt^2 K``
+    with the rigid-body coupling (and, in free flight with ``gravity_g``, the change of gravity
+    in A with the attitude), assembled element by element (``_eom.eom_jacobian``)."""
+    layout = _layout(model, settings)
+    q_ddot, nu_dot = _split_unknowns(layout, state, x)
+    nxt = _advance(layout, state, q_ddot, nu_dot, dt, settings)
+    g_a = _gravity_a(loads, nxt.quat_ga, gravity_g)
+    dg = None
+    if gravity_g is not None and layout.n_rigid:
+        def g_of(nud):
+            return _gravity_a(loads, _advance(layout, state, q_ddot, nud, dt, settings).quat_ga,
+                              gravity_g)
+        dg = jax.jacfwd(g_of)(nu_dot)
+    c = settings.gamma * dt
+    coefficients = (settings.beta * dt**2, c, 1.0, c, 1.0)
+    r_q, r_nu = eom_residual(model, loads, nxt.q, nxt.q_dot, nxt.q_ddot, nxt.nu, nxt.nu_dot, g_a,
+                             settings.stiffness_damping)
+    jac = eom_jacobian(model, loads, nxt.q, nxt.q_dot, nxt.q_ddot, nxt.nu, nxt.nu_dot, g_a,
+                       settings.stiffness_damping, coefficients, dg)
+    res = jnp.concatenate([_to_struct(layout, r_q)] + ([r_nu] if layout.n_rigid else []))
+    return res, jac[np.ix_(layout.dofs, layout.dofs)]
 
 
 def _update_scale(model, layout: _Layout, dt, settings):
@@ -454,38 +412,40 @@ def _newton(model, state, loads, dt, settings, gravity_g):
         err = jnp.max(jnp.abs(dx * scale))
         return x + dx, err
 
+    # Convergence: the scaled update is below ``tol``, or it has stopped contracting (less
+    # than halving) below ``_FLOOR * tol``: the round-off floor of stiff structures (axial
+    # stiffness 1e7-1e9 N makes the step matrix ill-conditioned), where more iterations only
+    # move x by noise.
+    def done(err, err_prev):
+        return (err <= tol) | ((err > 0.5 * err_prev) & (err <= _FLOOR * tol))
+
+    def cond(carry):
+        _, k, err, err_prev, ok = carry
+        return (k < settings.max_newton_steps) & ~done(err, err_prev) & ok
+
     if settings.full_newton:
         def body(carry):
-            x, k, _, _ = carry
-            r, jac = _sparse_jacobian(layout, fn, x)
+            x, k, err_prev, _, _ = carry
+            r, jac = _step_jacobian(x, model, state, loads, dt, settings, gravity_g)
             x, err = update(x, jsl.lu_factor(jac), r)
-            ok = jnp.all(jnp.isfinite(x))
-            return x, k + 1, err, ok
+            return x, k + 1, err, err_prev, jnp.all(jnp.isfinite(x))
 
-        def cond(carry):
-            _, k, err, ok = carry
-            return (k < settings.max_newton_steps) & (err > tol) & ok
-
-        init = (x0, jnp.array(0), jnp.array(jnp.inf, x0.dtype), jnp.array(True))
-        x, k, err, ok = jax.lax.while_loop(cond, body, init)
+        inf = jnp.array(jnp.inf, x0.dtype)
+        init = (x0, jnp.array(0), inf, inf, jnp.array(True))
     else:
-        r0, jac = _sparse_jacobian(layout, fn, x0)
+        r0, jac = _step_jacobian(x0, model, state, loads, dt, settings, gravity_g)
         lu_piv = jsl.lu_factor(jac)
         x1, err1 = update(x0, lu_piv, r0)
 
         def body(carry):
-            x, k, _, _ = carry
+            x, k, err_prev, _, _ = carry
             x, err = update(x, lu_piv, fn(x))
-            return x, k + 1, err, jnp.all(jnp.isfinite(x))
+            return x, k + 1, err, err_prev, jnp.all(jnp.isfinite(x))
 
-        def cond(carry):
-            _, k, err, ok = carry
-            return (k < settings.max_newton_steps) & (err > tol) & ok
-
-        init = (x1, jnp.array(1), err1, jnp.all(jnp.isfinite(x1)))
-        x, k, err, ok = jax.lax.while_loop(cond, body, init)
+        init = (x1, jnp.array(1), err1, jnp.array(jnp.inf, x0.dtype), jnp.all(jnp.isfinite(x1)))
+    x, k, err, err_prev, ok = jax.lax.while_loop(cond, body, init)
     result = jnp.where(~ok | ~jnp.isfinite(err), RESULT_NONFINITE,
-                       jnp.where(err <= tol, RESULT_SUCCESS, RESULT_MAX_STEPS))
+                       jnp.where(done(err, err_prev), RESULT_SUCCESS, RESULT_MAX_STEPS))
     return x, NewtonStats(result, k, err)
 
 
@@ -498,12 +458,11 @@ def _solve_accelerations(model, state, loads, dt, settings, gravity_g):
 def _solve_accelerations_jvp(primals, tangents):
     model, state, loads, dt, settings, gravity_g = primals
     x, stats = _solve_accelerations(*primals)
-    layout = _layout(model, settings)
     _, rhs = eqx.filter_jvp(lambda *p: _step_residual(x, *p), primals, tangents)
     if rhs is None:
         return (x, stats), (None, None)
     fn = lambda y: _step_residual(y, *primals)  # noqa: E731
-    _, jac = _sparse_jacobian(layout, fn, x)
+    _, jac = _step_jacobian(x, *primals)
     lu_piv = jsl.lu_factor(jac)
     x_dot = -jax.lax.custom_linear_solve(
         lambda v: jax.jvp(fn, (x,), (v,))[1], rhs,
@@ -634,8 +593,7 @@ def newmark_tangent(model: BeamModel, state: DynamicState, loads: BeamLoads, dt:
     gravity_g = None if gravity_g is None else _as_float(gravity_g)
     layout = _layout(model, settings)
     x = _unknowns(layout, state if state_next is None else state_next)
-    fn = lambda y: _step_residual(y, model, state, loads, dt, settings, gravity_g)  # noqa: E731
-    return _sparse_jacobian(layout, fn, x)[1]
+    return _step_jacobian(x, model, state, loads, dt, settings, gravity_g)[1]
 
 
 def initial_state(model: BeamModel, settings: Newmark, loads: BeamLoads | None = None, *,
@@ -666,15 +624,19 @@ def initial_state(model: BeamModel, settings: Newmark, loads: BeamLoads | None =
     _check_state(model, state)
     loads = zero_loads(model) if loads is None else loads
     gravity_g = None if gravity_g is None else _as_float(gravity_g)
+    return _consistent_accelerations(model, state, loads, settings, gravity_g)
+
+
+@eqx.filter_jit
+def _consistent_accelerations(model, state, loads, settings, gravity_g):
     # dt = 0: the step residual is the equations of motion at this instant, affine in x.
-    fn = lambda y: _step_residual(y, model, state, loads, jnp.zeros(()), settings,  # noqa: E731
-                                  gravity_g)
+    layout = _layout(model, settings)
     x0 = jnp.zeros(layout.n)
-    r, jac = _sparse_jacobian(layout, fn, x0)
+    r, jac = _step_jacobian(x0, model, state, loads, jnp.zeros(()), settings, gravity_g)
     x = -jnp.linalg.solve(jac, r)
     q_ddot, nu_dot = _split_unknowns(layout, state, x)
-    return DynamicState(q, q_dot, q_ddot, state.v_a, state.w_a, nu_dot[:3], nu_dot[3:],
-                        state.quat_ga, state.position_g)
+    return DynamicState(state.q, state.q_dot, q_ddot, state.v_a, state.w_a, nu_dot[:3],
+                        nu_dot[3:], state.quat_ga, state.position_g)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -694,53 +656,28 @@ def tangent_matrices(model: BeamModel, state: DynamicState, loads: BeamLoads, se
     """
     gravity_g = None if gravity_g is None else _as_float(gravity_g)
     layout = _layout(model, settings)
-    if gravity_g is not None:
-        loads = _effective_loads(loads, state.quat_ga, gravity_g)
-
-    def eom(q, q_dot, q_ddot, nu, nu_dot):
-        r_q, r_nu = equations_of_motion(model, q, q_dot, q_ddot, nu, nu_dot, loads, settings)
-        parts = [_to_struct(layout, r_q)] + ([r_nu] if layout.n_rigid else [])
-        return jnp.concatenate(parts)
-
-    def split(x, like):
-        full = _to_full(layout, x[:layout.n_struct], like)
-        rig = x[layout.n_struct:] if layout.n_rigid else None
-        return full, rig
-
+    g_a = _gravity_a(loads, state.quat_ga, gravity_g)
     s = state
-    x_acc, x_vel = _unknowns(layout, s), jnp.concatenate(
-        [_to_struct(layout, s.q_dot)] + ([s.nu] if layout.n_rigid else []))
+    ix = np.ix_(layout.dofs, layout.dofs)
 
-    def f_m(x):
-        qdd, nud = split(x, s.q_ddot)
-        return eom(s.q, s.q_dot, qdd, s.nu, s.nu_dot if nud is None else nud)
+    def jac(coefficients):
+        return eom_jacobian(model, loads, s.q, s.q_dot, s.q_ddot, s.nu, s.nu_dot, g_a,
+                            settings.stiffness_damping, coefficients)[ix]
 
-    def f_c(x):
-        qd, nu = split(x, s.q_dot)
-        return eom(s.q, qd, s.q_ddot, s.nu if nu is None else nu, s.nu_dot)
-
-    def f_k(x):
-        q, _ = split(x, s.q)
-        return eom(q, s.q_dot, s.q_ddot, s.nu, s.nu_dot)
-
-    x_pos = jnp.concatenate([_to_struct(layout, s.q)] + ([jnp.zeros(6)] if layout.n_rigid
-                                                         else []))
-    return (_sparse_jacobian(layout, f_m, x_acc)[1], _sparse_jacobian(layout, f_c, x_vel)[1],
-            _sparse_jacobian(layout, f_k, x_pos)[1])
+    return jac((0.0, 0.0, 1.0, 0.0, 1.0)), jac((0.0, 1.0, 0.0, 1.0, 0.0)), \
+        jac((1.0, 0.0, 0.0, 0.0, 0.0))
 
 
 def damping_matrix(model: BeamModel, q: Float[Array, "n 6"], settings: Newmark,
                    clamped_nodes=None) -> Float[Array, "f f"]:
     """Structural (Kelvin-Voigt) damping matrix ``c_s d2U/dq2`` on the free DOFs of
     ``model.clamped_nodes`` (or of ``clamped_nodes``), in N s/m etc.; element-wise from jax."""
+    from ._model import zero_loads
+
     fixed = model.clamped_nodes if clamped_nodes is None else tuple(clamped_nodes)
-    key = tuple(int(i) for i in np.asarray(model.element_nodes).ravel())
-    layout = _layout_cached(model.n_nodes, key, tuple(sorted(fixed)), 0)
-
-    def f(x):
-        return _to_struct(layout, internal_forces(model, _to_full(layout, x, q)))
-
-    return settings.stiffness_damping * _sparse_jacobian(layout, f, _to_struct(layout, q))[1]
+    layout = _layout_cached(model.n_nodes, tuple(sorted(fixed)), 0)
+    k = tangent_stiffness(model, zero_loads(model), q)
+    return settings.stiffness_damping * k[np.ix_(layout.dofs, layout.dofs)]
 
 
 # ------------------------------------------------------------------------------------------------
