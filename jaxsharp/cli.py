@@ -184,6 +184,131 @@ def cmd_trim(args) -> int:
     return 0
 
 
+def simulate_result(name: str, *, u_inf: float = 25.0, alpha_deg: float = 1.0,
+                    duration: float = 2.0, m_chordwise: int = 8, n_elements: int = 8,
+                    gust_amplitude: float = 0.0, gust_length: float = 10.0,
+                    twist_rate: float = 0.0, out: str | None = None,
+                    plot: str | None = None, chunk: int = 40) -> dict:
+    """Nonlinear coupled time march of a clamped built-in wing (UVLM + Newmark beam, weak
+    coupling, prescribed wake of 12 chords, U dt = c / m_chordwise) from its undeformed shape
+    with the steady wake: an optional vertical 1-cos gust (amplitude m/s, length m, front at
+    the leading edge at t = 0) and an optional tip twist-rate perturbation (rad/s). The march
+    runs in chunks of ``chunk`` steps of one compiled program (progress on stderr)."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    from .coupled import (
+        CoupledSettings,
+        coupled_initial_state,
+        coupled_simulate,
+        freestream_a,
+    )
+    from .gust import OneMinusCosine
+
+    model = _case(name)
+    if model.free_flying:
+        raise SystemExit(f"jaxsharp: simulate supports clamped wings for now; '{name}' is a "
+                         "free-flying aircraft (its time march is available from Python: "
+                         "jaxsharp.coupled.coupled_simulate after trim).")
+    if u_inf <= 0 or duration <= 0:
+        raise SystemExit("jaxsharp: --u-inf and --time must be > 0.")
+    model = _case(name, n_elements=n_elements, m_chordwise=m_chordwise)
+    chord = float(np.max(np.ptp(np.asarray(model.surfaces[0].offsets_a)[..., 0], axis=0)))
+    dt = chord / m_chordwise / u_inf
+    n_steps = max(int(round(duration / dt)), 1)
+    n_chunks = -(-n_steps // chunk)
+    settings = CoupledSettings(free_flying=False, m_wake=12 * m_chordwise)
+    u_inf_a = freestream_a(jnp.asarray(u_inf), jnp.deg2rad(alpha_deg))
+    field = None
+    if gust_amplitude:
+        x_le = float(np.min(np.asarray(model.surfaces[0].offsets_a)[..., 0]))
+        field = OneMinusCosine(gust_amplitude, gust_length, front_g=(x_le, 0.0, 0.0),
+                               convection_speed=u_inf)
+    s_span = model.beam.node_positions_a[:, 1]
+    q_dot = jnp.zeros((model.beam.n_nodes, 6)).at[:, 4].set(
+        twist_rate * s_span / jnp.max(s_span))
+    _log(f"simulate '{name}': U = {u_inf} m/s, alpha = {alpha_deg} deg, dt = {dt:.4g} s, "
+         f"{n_chunks * chunk} steps (the first chunk compiles, ~1-3 min)")
+    state = coupled_initial_state(model, dt, settings, q_dot=q_dot, u_inf_a=u_inf_a,
+                                  field=field)
+    march = eqx.filter_jit(lambda m, s: coupled_simulate(m, s, dt, chunk, settings,
+                                                         u_inf_a=u_inf_a, field=field,
+                                                         throw=False))
+    outs, t0 = [], time.perf_counter()
+    for k in range(n_chunks):
+        sol = march(model, state)
+        state = sol.final
+        outs.append(jax_to_numpy(sol.outputs))
+        failed = int(np.max(outs[-1]["newton_result"]))
+        _log(f"  [{'#' * (20 * (k + 1) // n_chunks):<20}] {k + 1}/{n_chunks} chunks, "
+             f"t = {float(outs[-1]['time'][-1]):.3f} s, {time.perf_counter() - t0:.1f} s")
+        if failed:
+            raise SystemExit(f"jaxsharp: the march failed at t <= {outs[-1]['time'][-1]:.3f} "
+                             "s (beam Newton or non-finite loads); reduce --time or the input.")
+    hist = {key: np.concatenate([o[key] for o in outs]) for key in outs[0]}
+    result = {"case": name, "u_inf_m_s": u_inf, "alpha_deg": alpha_deg, "dt_s": dt,
+              "n_steps": int(len(hist["time"])),
+              "tip_deflection_m": {"final": float(hist["tip_deflection"][-1]),
+                                   "max": float(hist["tip_deflection"].max()),
+                                   "min": float(hist["tip_deflection"].min())},
+              "tip_twist_deg_final": float(np.rad2deg(hist["q"][-1, -1, 4])),
+              "root_bending_moment_n_m_max": float(np.abs(hist["root_moment_b"][:, 1]).max()),
+              "lift_n_final": float(hist["lift"][-1])}
+    if out:
+        np.savez(out, **hist)
+        result["histories_file"] = out
+    if plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+        axes[0].plot(hist["time"], hist["tip_deflection"])
+        axes[0].set_ylabel("tip deflection (m)")
+        axes[1].plot(hist["time"], np.rad2deg(hist["q"][:, -1, 4]))
+        axes[1].set_ylabel("tip twist (deg)")
+        axes[2].plot(hist["time"], hist["root_moment_b"][:, 1])
+        axes[2].set_ylabel("root bending (N m)")
+        axes[2].set_xlabel("time (s)")
+        fig.suptitle(f"{name}: U = {u_inf} m/s")
+        fig.savefig(plot, dpi=100)
+        plt.close(fig)
+        result["plot_file"] = plot
+    return result
+
+
+def jax_to_numpy(tree) -> dict:
+    """Outputs module -> dict of numpy arrays (field name -> array)."""
+    import dataclasses
+
+    return {f.name: np.asarray(getattr(tree, f.name)) for f in dataclasses.fields(tree)}
+
+
+def cmd_simulate(args) -> int:
+    res = simulate_result(args.case, u_inf=args.u_inf, alpha_deg=args.alpha_deg,
+                          duration=args.time, m_chordwise=args.m_chordwise,
+                          n_elements=args.n_elements, gust_amplitude=args.gust_amplitude,
+                          gust_length=args.gust_length, twist_rate=args.twist_rate,
+                          out=args.out, plot=args.plot)
+
+    def table(r):
+        d = r["tip_deflection_m"]
+        print(f"time march of '{r['case']}' at U = {r['u_inf_m_s']} m/s, alpha = "
+              f"{r['alpha_deg']} deg: {r['n_steps']} steps of {r['dt_s']:.4g} s")
+        print(f"  tip deflection final / max / min  {d['final']:.4f} / {d['max']:.4f} / "
+              f"{d['min']:.4f} m")
+        print(f"  tip twist (final)                 {r['tip_twist_deg_final']:.4f} deg")
+        print(f"  max |root bending moment|         {r['root_bending_moment_n_m_max']:.2f} N m")
+        print(f"  lift (final)                      {r['lift_n_final']:.2f} N")
+        for key in ("histories_file", "plot_file"):
+            if key in r:
+                print(f"  {key.replace('_', ' ')}: {r[key]}")
+
+    _emit(res, args.json, table)
+    return 0
+
+
 def demo_result() -> dict:
     """The most complete analysis available, on built-in cases with fast settings."""
     from .beam import solve_static, zero_loads
@@ -267,6 +392,21 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--u-inf", type=float, default=None, help="flight speed (m/s), default 30")
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=cmd_trim)
+    s = sub.add_parser("simulate", help="nonlinear coupled time march of a clamped wing "
+                       "(gust or twist perturbation); histories to a file and a plot")
+    s.add_argument("case")
+    s.add_argument("--u-inf", type=float, default=25.0, help="free stream (m/s)")
+    s.add_argument("--alpha-deg", type=float, default=1.0)
+    s.add_argument("--time", type=float, default=2.0, help="duration (s)")
+    s.add_argument("--m-chordwise", type=int, default=8)
+    s.add_argument("--n-elements", type=int, default=8)
+    s.add_argument("--gust-amplitude", type=float, default=0.0, help="1-cos gust (m/s)")
+    s.add_argument("--gust-length", type=float, default=10.0, help="gust length (m)")
+    s.add_argument("--twist-rate", type=float, default=0.0, help="tip twist-rate kick (rad/s)")
+    s.add_argument("--out", default=None, help="histories (.npz)")
+    s.add_argument("--plot", default=None, help="figure (.png)")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_simulate)
     return p
 
 

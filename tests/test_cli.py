@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from jaxsharp.cli import main
@@ -60,3 +61,21 @@ def test_trim_unknown_or_clamped_case_is_a_clear_error():
         main(["trim", "nope"])
     with pytest.raises(SystemExit, match="needs a free-flying"):
         main(["trim", "patil-wing"])
+
+
+def test_simulate_writes_histories_and_plot(tmp_path, capsys):
+    # A short gust response of the Patil wing (4 elements, M = 4, 0.2 s): the tip rises under
+    # a 1 m/s upward 1-cos gust; histories go to an .npz file and a figure to a .png.
+    out, fig = tmp_path / "h.npz", tmp_path / "h.png"
+    main(["simulate", "patil-wing", "--u-inf", "20", "--alpha-deg", "0", "--time", "0.2",
+          "--m-chordwise", "4", "--n-elements", "4", "--gust-amplitude", "1.0",
+          "--gust-length", "4", "--out", str(out), "--plot", str(fig), "--json"])
+    res = json.loads(capsys.readouterr().out)
+    assert res["n_steps"] >= 16 and res["tip_deflection_m"]["max"] > 1e-4
+    hist = np.load(out)
+    assert hist["q"].shape[0] == res["n_steps"] and fig.stat().st_size > 0
+
+
+def test_simulate_rejects_aircraft():
+    with pytest.raises(SystemExit, match="clamped wings"):
+        main(["simulate", "hale", "--time", "0.1"])
