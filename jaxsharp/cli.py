@@ -315,9 +315,9 @@ def demo_result() -> dict:
 
     out = {}
     t0 = time.perf_counter()
-    _log("[1/3] Patil wing: clamped natural frequencies (32 elements)")
+    _log("[1/5] Patil wing: clamped natural frequencies (32 elements)")
     out["patil_modes"] = modes_result("patil-wing", n_modes=6, n_elements=32)
-    _log("[2/3] Patil wing: large static deflection under a vertical dead tip load")
+    _log("[2/5] Patil wing: large static deflection under a vertical dead tip load")
     model = _case("patil-wing", n_elements=32).beam
     loads = zero_loads(model)
     tip = model.n_nodes - 1
@@ -330,8 +330,14 @@ def demo_result() -> dict:
                              "tip_shortening_m": float(16.0 - r_tip[1]),
                              "newton_steps": int(sol.n_steps),
                              "residual_norm": float(sol.residual_norm)}
-    _log("[3/3] Patil wing: steady rigid aerodynamics at 2 deg, 25 m/s")
+    _log("[3/5] Patil wing: steady rigid aerodynamics at 2 deg, 25 m/s")
     out["patil_aero"] = aero_result("patil-wing", 2.0, 25.0)
+    _log("[4/5] HALE test aircraft: trimmed level flight at 30 m/s, 20 km")
+    out["hale_trim"] = trim_result("hale")
+    _log("[5/5] Patil wing: nonlinear gust response (UVLM + beam time march, 1-cos gust)")
+    out["patil_gust"] = simulate_result("patil-wing", u_inf=20.0, alpha_deg=0.0, duration=0.5,
+                                        m_chordwise=4, n_elements=4, gust_amplitude=1.0,
+                                        gust_length=4.0)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
 
@@ -354,6 +360,15 @@ def cmd_demo(args) -> int:
         a = r["patil_aero"]
         print(f"\nSteady VLM at alpha = 2 deg, 25 m/s (mirror image at the root): CL = "
               f"{a['cl']:.4f}, CDi = {a['cdi']:.5f}, lift = {a['lift_n']:.1f} N")
+        t = r["hale_trim"]
+        print(f"\nHALE aircraft trimmed at {t['u_inf_m_s']} m/s: alpha = {t['alpha_deg']:.3f} deg,"
+              f" elevator = {t['elevator_deg']:.3f} deg, thrust = {t['thrust_n']:.3f} N per "
+              f"propeller, tip deflection = {t.get('tip_deflection_m', float('nan')):.3f} m, "
+              f"root bending = {t.get('root_element_bending_moment_n_m', float('nan')):.1f} N m")
+        g = r["patil_gust"]
+        print(f"\nPatil wing in a 1 m/s, 4 m 1-cos gust at 20 m/s ({g['n_steps']} coupled steps):"
+              f" peak tip deflection {g['tip_deflection_m']['max']:.4f} m, peak root bending "
+              f"{g['root_bending_moment_n_m_max']:.2f} N m")
         print(f"\n(wall time {r['wall_time_s']:.1f} s including compilation)")
 
     _emit(res, args.json, table)
