@@ -11,7 +11,9 @@ run time (s, ``block_until_ready``, repeated at new speeds near 30 m/s so nothin
 
 for ``hale`` (flexible) and ``hale`` with all stiffness x 1e3 (rigid), full default mesh (55
 nodes, 327 unknowns, 176 panels) unless ``--mesh small``. The Newton steps and the trimmed AoA
-are printed so the rows can be checked to solve the same problem.
+are printed so the rows can be checked to solve the same problem. Then one weakly coupled time
+step of the trimmed aircraft (prescribed and free wake, 40 wake rows) and, measured alone in the
+same run, its UVLM step and its beam Newmark step (their share of the coupled step).
 """
 
 from __future__ import annotations
@@ -73,9 +75,72 @@ def _print_row(row):
 
 
 # ----------------------------------------------------------------------------------------------
-# coupled time step: section to be added (jaxsharp/coupled/_dynamics.py owner); append rows of
-# the same form (name, size, compile s, median run s, steps, extra) to the table in main().
+# coupled time step
 # ----------------------------------------------------------------------------------------------
+
+
+def _time_fn(fn, args, repeats):
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        runs.append(time.perf_counter() - t0)
+    return first, statistics.median(runs)
+
+
+def step_rows(repeats: int, mesh: dict, m_wake: int = 40):
+    """One coupled step of the trimmed HALE (weak coupling), prescribed and free wake, and its
+    two parts measured alone: the UVLM step on the same lattice and the Newmark beam step."""
+    import equinox as eqx
+
+    from jaxsharp.beam import newmark_solve
+    from jaxsharp.coupled import (
+        CoupledSettings,
+        coupled_step,
+        lattice,
+        structural_loads,
+        trimmed_initial_state,
+    )
+    from jaxsharp.coupled._dynamics import _flow, _predict
+    from jaxsharp.uvlm import FreeWake, uvlm_step
+
+    model = hale(**mesh)
+    u = 30.0
+    sol = trim(model, jnp.asarray(u))
+    dt = 1.0 / 4 / u
+    thrust = sol.thrust * jnp.ones(model.n_thrust)
+    n_panels = sum(s.shape[0] * s.shape[1] for s in model.surfaces)
+    n_wake = sum(m_wake * s.shape[1] for s in model.surfaces)
+    size = f"{n_panels}+{n_wake}"
+    rows = []
+    for wake_name, wake in (("prescribed", None), ("free", FreeWake())):
+        settings = CoupledSettings(free_flying=True, m_wake=m_wake, wake=wake)
+        state = trimmed_initial_state(model, sol, dt, settings, u)
+        step = eqx.filter_jit(lambda m, st, c=sol.controls, th=thrust, se=settings:
+                              coupled_step(m, st, c, th, dt, se))
+        first, run = _time_fn(step, (model, state), repeats)
+        rows.append((f"coupled step, {wake_name} wake", size, first, run, 0, 0.0))
+        _print_row(rows[-1])
+
+        def aero(m, st, se=settings):
+            b = _predict(st.beam, dt)
+            lat, vel = lattice(m, b.q, b.q_dot, st.controls, None)
+            return uvlm_step(lat, vel, _flow(m, b, jnp.zeros(3), None), st.aero, dt, m.rho,
+                             wake=se.wake, core_radius=m.core_radius)
+
+        first, run = _time_fn(eqx.filter_jit(aero), (model, state), repeats)
+        rows.append((f"  UVLM step alone, {wake_name} wake", size, first, run, 0, 0.0))
+        _print_row(rows[-1])
+    loads = structural_loads(model, jnp.zeros((model.beam.n_nodes, 6)), thrust, jnp.zeros(3))
+    beam_step = eqx.filter_jit(lambda m, st, se=settings: newmark_solve(
+        m.beam, st.beam, loads, dt, se.newmark, jnp.array([0.0, 0.0, -9.81])))
+    first, run = _time_fn(beam_step, (model, state), repeats)
+    rows.append(("  beam Newmark step alone", f"{model.beam.n_nodes} nodes", first, run, 0, 0.0))
+    _print_row(rows[-1])
+    return rows
 
 
 def main(argv=None) -> int:
@@ -83,6 +148,7 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--no-baseline", action="store_true", help="skip the Newton-Krylov rows")
     p.add_argument("--mesh", choices=("default", "small"), default="default")
+    p.add_argument("--no-steps", action="store_true", help="skip the coupled time-step rows")
     args = p.parse_args(argv)
     mesh = SMALL if args.mesh == "small" else {}
     print(f"jax {jax.__version__}, {jax.devices()[0].platform}, {os.cpu_count()} CPU cores, "
@@ -90,6 +156,8 @@ def main(argv=None) -> int:
     print(f"{'benchmark':<48} {'size':>9} {'compile [s]':>12} {'run [s]':>9} "
           f"{'Newton':>7} {'alpha [deg]':>12}", flush=True)
     trim_rows(args.repeats, not args.no_baseline, mesh)  # rows printed as they finish
+    if not args.no_steps:
+        step_rows(args.repeats, mesh)
     return 0
 
 
