@@ -1,0 +1,279 @@
+"""Linearization of the coupled (UVLM + beam) step about an equilibrium, frozen-wake assumption.
+
+The nonlinear :func:`~jaxsharp.coupled.coupled_step` is an explicit map ``x+ = f(x, u)`` of the
+coupled state (the beam's Newmark step is implicit inside it, but its solution is a function of
+the state at ``t`` and is differentiated by the implicit function theorem). With the wake
+geometry frozen at the equilibrium (:class:`~jaxsharp.uvlm.FrozenWake`: wake vertices fixed,
+circulations convect row by row) the linear state is (Eq. 16 of the seed, clamped wing)::
+
+    x = [q, q_dot, q_ddot (free nodes, n_free x 6 each),
+         gamma, gamma_dot (bound rings, M x N per surface), gamma_wake (M_wake x N per surface),
+         controls (c,: the deflections at t, whose rate over a step moves the lattice)]
+
+Clamped nodes, wake vertex positions and velocities, time, rigid-body velocities and attitude
+are not states: they are held at their equilibrium values (for a clamped model they never
+change). Inputs ``u = [controls (c,) at t + dt, thrust (p,)]``; outputs
+``tip_deflection`` (m, z of the tip node above its reference), ``tip_twist`` (rad, rotation
+parameter psi_y of the tip node) and ``root_bending_moment`` (N m, internal moment about y_b of
+the root element), all deviations from the operating point.
+
+The matrices are ``jax.jacfwd`` of the step in blocks (beam states / aerodynamic states /
+inputs): a tangent of the aerodynamic states leaves the lattice geometry unchanged, so the
+Biot-Savart geometry derivatives are only computed for the beam columns (a few hundred), not
+for the thousands of wake columns. The result is a :class:`DescriptorStateSpace` with ``E = I``
+identical to :func:`linearize_step` of the same map (tested).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..beam import element_strains, reference_state
+from ..coupled._dynamics import CoupledState, _monitor, coupled_initial_state, coupled_step
+from ._names import make_layout
+from ._statespace import DescriptorStateSpace
+
+__all__ = ["linearize_coupled", "coupled_residual", "coupled_state_vector",
+           "coupled_equilibrium", "linearize_clamped_wing", "equilibrium_residual"]
+
+
+def _free_nodes(model) -> np.ndarray:
+    clamped = set(np.asarray(model.beam.clamped_nodes).tolist()) if not model.free_flying else set()
+    return np.array([i for i in range(model.beam.n_nodes) if i not in clamped], int)
+
+
+def _surface_keys(model) -> list[str]:
+    names = [s.name for s in model.surfaces]
+    return [n if names.count(n) == 1 else f"{n}{i}" for i, n in enumerate(names)]
+
+
+def coupled_state_vector(model, state: CoupledState) -> dict:
+    """The linear state pytree of a :class:`~jaxsharp.coupled.CoupledState` (module docstring):
+    ``{'q', 'q_dot', 'q_ddot'}`` (n_free, 6) on the free nodes, ``{'gamma', 'gamma_dot',
+    'gamma_wake'}`` dicts over surfaces, ``'controls'`` (c,)."""
+    free = _free_nodes(model)
+    keys = _surface_keys(model)
+    b, a = state.beam, state.aero
+    return {"q": b.q[free], "q_dot": b.q_dot[free], "q_ddot": b.q_ddot[free],
+            "gamma": dict(zip(keys, a.circulation, strict=True)),
+            "gamma_dot": dict(zip(keys, a.circulation_dot, strict=True)),
+            "gamma_wake": dict(zip(keys, a.wake_circulation, strict=True)),
+            "controls": state.controls}
+
+
+def _to_coupled(model, x: dict, state_eq: CoupledState) -> CoupledState:
+    free = _free_nodes(model)
+    keys = _surface_keys(model)
+    b = state_eq.beam
+    beam = eqx.tree_at(lambda s: (s.q, s.q_dot, s.q_ddot), b,
+                       (b.q.at[free].set(x["q"]), b.q_dot.at[free].set(x["q_dot"]),
+                        b.q_ddot.at[free].set(x["q_ddot"])))
+    aero = eqx.tree_at(lambda s: (s.circulation, s.circulation_dot, s.wake_circulation),
+                       state_eq.aero,
+                       (tuple(x["gamma"][k] for k in keys), tuple(x["gamma_dot"][k] for k in keys),
+                        tuple(x["gamma_wake"][k] for k in keys)))
+    return CoupledState(beam, aero, x["controls"])
+
+
+def _state_names(model, x: dict) -> list[str]:
+    """Names of the flat state: beam entries by node number (``q[node,dof]``)."""
+    free = _free_nodes(model)
+    names = list(make_layout(x, "x").names)
+    out = []
+    for n in names:
+        head = n.split("[")[0]
+        if head in ("q", "q_dot", "q_ddot"):
+            i, j = n[len(head) + 1:-1].split(",")
+            n = f"{head}[{int(free[int(i)])},{j}]"
+        out.append(n)
+    return out
+
+
+def _default_outputs(model, state_eq):
+    tip, root_element = _monitor(model)
+    free = _free_nodes(model)
+    ref = reference_state(model.beam)
+
+    def outputs(x, u):
+        q = state_eq.beam.q.at[free].set(x["q"])
+        strain = element_strains(model.beam, q)[root_element]
+        moment = (model.beam.stiffness[root_element] @ strain)[3:]
+        return {"tip_deflection": q[tip, 2] - ref[tip, 2], "tip_twist": q[tip, 4],
+                "root_bending_moment": moment[1]}
+
+    return outputs
+
+
+def _blocked_jacobian(fn, tree, keys_a, keys_b):
+    """``d fn / d tree`` (flat rows x flat columns in ``make_layout(tree)`` order) by two
+    ``jacfwd`` over the sub-dicts ``keys_a`` and ``keys_b``: a tangent of one block leaves the
+    other's dependencies (e.g. the lattice geometry) symbolically zero."""
+    full = make_layout(tree, "x")
+    ta, tb = {k: tree[k] for k in keys_a}, {k: tree[k] for k in keys_b}
+    la, lb = make_layout(ta, "a"), make_layout(tb, "b")
+    ja = jax.jacfwd(lambda v: fn({**la.unravel(v), **tb}))(la.ravel(ta))
+    jb = jax.jacfwd(lambda v: fn({**ta, **lb.unravel(v)}))(lb.ravel(tb))
+    where = {n: i for i, n in enumerate(la.names)}
+    where.update({n: la.size + i for i, n in enumerate(lb.names)})
+    order = np.array([where[n] for n in full.names], int)
+    return jnp.concatenate([ja, jb], axis=1)[:, order]
+
+
+_BEAM_KEYS = ("q", "q_dot", "q_ddot")
+_AERO_KEYS = ("controls", "gamma", "gamma_dot", "gamma_wake")
+
+
+def coupled_residual(model, state_eq: CoupledState, dt, settings, u_inf_a):
+    """The residual ``R(x+, x, u)`` of the coupled step on the linear state pytree
+    (:func:`coupled_state_vector`; inputs ``{'controls', 'thrust'}``), everything that is not
+    a state held at ``state_eq`` (see :func:`linearize_coupled`). ``R(x+, x, u) = 0`` for
+    ``x+`` the state after one :func:`~jaxsharp.coupled.coupled_step` from ``x``."""
+    from ..beam import newmark_residual
+    from ..coupled._dynamics import _flow, _predict
+    from ..coupled._mapping import nodal_aero_loads
+    from ..coupled._model import lattice, structural_loads
+    from ..uvlm import uvlm_step
+
+    free = _free_nodes(model)
+    keys = _surface_keys(model)
+    gravity_g = jnp.stack([0.0, 0.0, -model.gravity])
+    strong = settings.n_subiterations > 0
+
+    def residual(xn, x, u):
+        s, sn = _to_coupled(model, x, state_eq), _to_coupled(model, xn, state_eq)
+        struct = sn.beam if strong else _predict(s.beam, dt)
+        controls_dot = (u["controls"] - s.controls) / dt
+        lat, vel = lattice(model, struct.q, struct.q_dot, u["controls"], controls_dot)
+        aero, loads = uvlm_step(lat, vel, _flow(model, struct, u_inf_a, None), s.aero, dt,
+                                model.rho, wake=settings.wake, core_radius=model.core_radius,
+                                throw=False)
+        nodal = nodal_aero_loads(model.surfaces, model.beam.n_nodes, struct.q, lat,
+                                 loads.panel_force_a)
+        beam_loads = structural_loads(model, nodal, u["thrust"], jnp.zeros(3))
+        rb = newmark_residual(model.beam, sn.beam, s.beam, beam_loads, dt, settings.newmark,
+                              gravity_g)
+        return {"q": rb.q[free], "q_dot": rb.q_dot[free], "q_ddot": rb.q_ddot[free],
+                "gamma": {k: xn["gamma"][k] - g for k, g in zip(keys, aero.circulation,
+                                                                  strict=True)},
+                "gamma_dot": {k: xn["gamma_dot"][k] - g for k, g in
+                              zip(keys, aero.circulation_dot, strict=True)},
+                "gamma_wake": {k: xn["gamma_wake"][k] - g for k, g in
+                               zip(keys, aero.wake_circulation, strict=True)},
+                "controls": xn["controls"] - u["controls"]}
+
+    return residual
+
+
+def linearize_coupled(model, state_eq: CoupledState, dt, settings, u_inf_a, *, thrust=None,
+                      outputs=None) -> DescriptorStateSpace:
+    """Descriptor state space ``E x+ = A x + B u, y = C x + D u`` of the coupled step about
+    ``state_eq`` (module docstring for the state, inputs and outputs).
+
+    The step is written as the residual ``R(x+, x, u) = 0`` of DESIGN.md §6: the Newmark
+    relations and structural equations of motion (:func:`~jaxsharp.beam.newmark_residual`)
+    with the aerodynamic loads of one UVLM step, and ``x+_aero - uvlm_step(x)`` for the
+    circulations. The loads are those of :func:`~jaxsharp.coupled.coupled_step`: on the
+    Newmark predictor of the structure (weak coupling, ``settings.n_subiterations == 0``) or on
+    the structure at ``t + dt`` (strong coupling converged, ``n_subiterations > 0``).
+    ``R(coupled_step(x), x, u) = 0`` up to the beam's Newton tolerance (tested), so this is the
+    linearization of the nonlinear march. (The residual form is used rather than
+    ``linearize_step(coupled_step)`` because the beam step's forward-mode rule cannot be
+    traced at present: its custom JVP returns ``None`` for the Newton statistics.)
+
+    - ``state_eq``: the operating point (:func:`coupled_equilibrium` for a clamped wing); it
+      should be a fixed point of the step (:func:`equilibrium_residual`); the linearization is
+      taken there anyway.
+    - ``dt`` (s), ``settings`` (:class:`~jaxsharp.coupled.CoupledSettings`, normally with
+      ``wake=FrozenWake()``: the wake geometry is not a state and stays at ``state_eq``'s),
+      ``u_inf_a`` (3,) m/s free stream in A; ``thrust`` (p,) N operating thrust (default 0).
+    - ``outputs(x, u)``: outputs on the state pytree (default: ``tip_deflection`` m,
+      ``tip_twist`` rad, ``root_bending_moment`` N m).
+
+    Jacobians by ``jax.jacfwd`` in column blocks (beam / aerodynamic states), so the Biot-Savart
+    geometry derivatives are taken for the beam columns only. Jittable with ``dt`` and
+    ``u_inf_a`` traced (``eqx.filter_jit``): one program serves a whole speed sweep.
+    """
+    from ._linearize import _check_dt
+
+    dt = _check_dt(dt)
+    u_inf_a = jnp.asarray(u_inf_a, jnp.float64)
+    thrust0 = jnp.zeros(model.n_thrust) if thrust is None else jnp.asarray(thrust, jnp.float64)
+    x0 = coupled_state_vector(model, state_eq)
+    u0 = {"controls": state_eq.controls, "thrust": thrust0}
+    h = _default_outputs(model, state_eq) if outputs is None else outputs
+    names = _state_names(model, x0)
+    input_names = ([f"controls[{n}]" for n in model.control_names]
+                   + [f"thrust[{i}]" for i in range(model.n_thrust)])
+    residual = coupled_residual(model, state_eq, dt, settings, u_inf_a)
+
+    xs = make_layout(x0, "x", names)
+    us = make_layout(u0, "u", input_names)
+    ys = make_layout(jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype),
+                                            jax.eval_shape(h, x0, u0)), "y")
+    rl = make_layout(x0, "r")  # the residual has the state's structure, row i = state i
+
+    def r_flat(xn, x, u):
+        return rl.ravel(residual(xn, x, u))
+
+    e_mat = _blocked_jacobian(lambda t: r_flat(t, x0, u0), x0, _BEAM_KEYS, _AERO_KEYS)
+    a_mat = -_blocked_jacobian(lambda t: r_flat(x0, t, u0), x0, _BEAM_KEYS, _AERO_KEYS)
+    uf0 = us.ravel(u0)
+    b_mat = (-jax.jacfwd(lambda v: r_flat(x0, x0, us.unravel(v)))(uf0) if us.size
+             else jnp.zeros((xs.size, 0)))
+
+    def h_flat(x_f, u_f):
+        return ys.ravel(h(xs.unravel(x_f), us.unravel(u_f)))
+
+    xf0 = xs.ravel(x0)
+    c_mat, d_mat = jax.jacfwd(h_flat, argnums=(0, 1))(xf0, uf0)
+    return DescriptorStateSpace(e_mat, a_mat, b_mat, c_mat, d_mat, dt, xf0, uf0,
+                                h_flat(xf0, uf0), xs, us, ys)
+
+
+def coupled_equilibrium(model, u_inf, alpha, dt, settings, *, q=None, gravity: bool = True
+                        ) -> CoupledState:
+    """Equilibrium of a clamped model at speed ``u_inf`` (m/s) and incidence ``alpha`` (rad):
+    the static aeroelastic deformation (:func:`~jaxsharp.coupled.static_aeroelastic`, or ``q``
+    when given), at rest, with the steady UVLM solution on the straight wake of
+    ``settings.m_wake`` rows (:func:`~jaxsharp.coupled.coupled_initial_state`)."""
+    from ..coupled import freestream_a, static_aeroelastic
+
+    if q is None:
+        q = static_aeroelastic(model, u_inf, alpha, gravity=gravity).q
+    u_inf_a = freestream_a(jnp.asarray(u_inf, jnp.float64), jnp.asarray(alpha, jnp.float64))
+    return coupled_initial_state(model, dt, settings, q=q, u_inf_a=u_inf_a)
+
+
+def equilibrium_residual(model, state_eq: CoupledState, dt, settings, u_inf_a, *, thrust=None):
+    """``(beam, aero)``: max |x+ - x| of one :func:`~jaxsharp.coupled.coupled_step` from
+    ``state_eq`` over the beam entries (q in m/rad, rates) and the circulations (m^2/s)."""
+    thrust = jnp.zeros(model.n_thrust) if thrust is None else thrust
+    new, _ = coupled_step(model, state_eq, state_eq.controls, thrust, dt, settings,
+                          u_inf_a=u_inf_a)
+    x0 = coupled_state_vector(model, state_eq)
+    x1 = coupled_state_vector(model, new)
+    d = jax.tree_util.tree_map(lambda a, b: jnp.max(jnp.abs(a - b)) if a.size else 0.0, x1, x0)
+    beam = jnp.max(jnp.stack([d["q"], d["q_dot"], d["q_ddot"]]))
+    aero = jnp.max(jnp.stack(jax.tree_util.tree_leaves(
+        {k: d[k] for k in ("gamma", "gamma_wake")})))
+    return beam, aero
+
+
+def linearize_clamped_wing(model, u_inf, settings, *, alpha=0.0, panel_chord=None,
+                           q=None) -> DescriptorStateSpace:
+    """The linear model of a clamped wing at speed ``u_inf`` (m/s): equilibrium
+    (:func:`coupled_equilibrium`, ``q`` to skip the static solve, e.g. the reference state at
+    zero incidence) and :func:`linearize_coupled` with ``dt = panel_chord / u_inf`` (default:
+    the root chord over the chordwise panels, ``U dt`` = one panel). Jittable in ``u_inf``."""
+    from ..coupled import freestream_a
+
+    if panel_chord is None:
+        v = model.surfaces[0].offsets_a
+        panel_chord = jnp.linalg.norm(v[-1, 0] - v[0, 0]) / (v.shape[0] - 1)
+    u_inf = jnp.asarray(u_inf, jnp.float64)
+    dt = panel_chord / u_inf
+    st = coupled_equilibrium(model, u_inf, alpha, dt, settings, q=q)
+    return linearize_coupled(model, st, dt, settings, freestream_a(u_inf, jnp.asarray(alpha)))
