@@ -95,8 +95,8 @@ def _physical(ss):
 
 
 def test_flutter_bracket(wing):
-    # 24 m/s: every physical eigenvalue stable or neutral (least damped Re s = -0.32 1/s; a real
-    # wake/aero branch; the flutter branch -0.38 +/- 27.5i). 36 m/s: exactly one unstable
+    # 24 m/s: every physical eigenvalue stable or neutral; the least damped non-neutral one is
+    # the flutter branch, Re s = -0.32 1/s at 26.8 rad/s. 36 m/s: exactly one unstable
     # pair, Re s = 2.18 1/s at 21.4 rad/s (bound: within 3 rad/s of 22, the reference 22.61
     # flutter frequency and the time-march's growing mode); no unstable real root (divergence
     # is above 38 m/s).
