@@ -354,3 +354,24 @@ def test_no_retrace_and_bad_input():
                         0.01, settings)
     with pytest.raises(ValueError, match="numerical_damping"):
         bd.Newmark(-0.1)
+
+
+def test_forward_mode_through_the_step_matches_finite_differences():
+    # jax.jacfwd through newmark_solve (implicit-function jvp; the Newton diagnostics carry
+    # symbolic-zero tangents) against central differences of the initial rates: rtol 1e-5
+    # (FD truncation with h = 1e-6 on a 3-element clamped beam, Newton tolerance 1e-9).
+    model = bm.patil_wing_beam(3, ea=1e7, ga=1e7)
+    settings = bd.Newmark()
+    state = bd.initial_state(model, settings, q_dot=jnp.zeros((4, 6)).at[1:, 2].set(0.1))
+    loads = bm.zero_loads(model)
+
+    def tip(qd):
+        nxt = bd.newmark_solve(model, eqx.tree_at(lambda s: s.q_dot, state, qd), loads, 0.01,
+                               settings)[0]
+        return nxt.q[-1, 2]
+
+    f = jax.jit(tip)
+    jac = jax.jit(jax.jacfwd(tip))(state.q_dot)
+    h, k = 1e-6, (2, 3)
+    fd = (f(state.q_dot.at[k].add(h)) - f(state.q_dot.at[k].add(-h))) / (2 * h)
+    np.testing.assert_allclose(jac[k], fd, rtol=1e-5)

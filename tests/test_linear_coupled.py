@@ -68,6 +68,7 @@ def test_names_and_size(wing):
     np.testing.assert_allclose(float(ss.dt), 1.0 / M_CHORD / 24.0)
 
 
+@pytest.mark.slow  # compiles the nonlinear march too: ~2-4 min on the loaded 2-core machine
 def test_linear_against_nonlinear_small_amplitude(wing):
     # 120 steps (0.625 s, about 2.5 periods of the 25 rad/s torsion-bending mode) at 24 m/s
     # from a twist-rate perturbation of 1e-4 rad/s at the tip. The linear march starts from

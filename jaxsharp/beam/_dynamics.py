@@ -454,13 +454,18 @@ def _solve_accelerations(model, state, loads, dt, settings, gravity_g):
     return _newton(model, state, loads, dt, settings, gravity_g)
 
 
+def _no_tangent(stats):
+    """Symbolic-zero tangents for the (non-differentiable) Newton diagnostics."""
+    return jax.tree_util.tree_map(lambda _: None, stats)
+
+
 @_solve_accelerations.def_jvp
 def _solve_accelerations_jvp(primals, tangents):
     model, state, loads, dt, settings, gravity_g = primals
     x, stats = _solve_accelerations(*primals)
     _, rhs = eqx.filter_jvp(lambda *p: _step_residual(x, *p), primals, tangents)
     if rhs is None:
-        return (x, stats), (None, None)
+        return (x, stats), (None, _no_tangent(stats))
     fn = lambda y: _step_residual(y, *primals)  # noqa: E731
     _, jac = _step_jacobian(x, *primals)
     lu_piv = jsl.lu_factor(jac)
@@ -468,7 +473,7 @@ def _solve_accelerations_jvp(primals, tangents):
         lambda v: jax.jvp(fn, (x,), (v,))[1], rhs,
         solve=lambda _, b: jsl.lu_solve(lu_piv, b),
         transpose_solve=lambda _, b: jsl.lu_solve(lu_piv, b, trans=1))
-    return (x, stats), (x_dot, None)
+    return (x, stats), (x_dot, _no_tangent(stats))
 
 
 # ------------------------------------------------------------------------------------------------

@@ -9,6 +9,12 @@ eigenvalues (dense QZ after exact elimination of constraint rows, or shift-inver
 flutter and divergence, the flutter speed being differentiable.
 """
 
+from ._coupled import coupled_equilibrium as coupled_equilibrium
+from ._coupled import coupled_residual as coupled_residual
+from ._coupled import coupled_state_vector as coupled_state_vector
+from ._coupled import equilibrium_residual as equilibrium_residual
+from ._coupled import linearize_clamped_wing as linearize_clamped_wing
+from ._coupled import linearize_coupled as linearize_coupled
 from ._eigen import Eigen as Eigen
 from ._eigen import FlightModeGroups as FlightModeGroups
 from ._eigen import discrete_eigenvalues as discrete_eigenvalues
