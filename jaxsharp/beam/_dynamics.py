@@ -59,14 +59,14 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from ..rigid import position_g_step, quat_ga_step
-from ..rotation import crv_rescale, crv_tangent_inv, crv_to_dcm, quat_to_dcm
+from ..rotation import crv_rescale, quat_to_dcm
 from ._energy import (
     kinetic_energy,
     potential_energy_gravity,
     strain_energy,
     tangent_stiffness,
 )
-from ._eom import eom_jacobian, eom_residual
+from ._eom import eom_jacobian, eom_residual, node_resultant
 from ._model import BeamLoads, BeamModel, reference_state
 
 __all__ = [
@@ -284,12 +284,7 @@ def rigid_resultants(model: BeamModel, q: Float[Array, "n 6"],
     ``F = sum Q_R`` and ``M = sum (R x Q_R + C T^-T Q_psi)``.
     """
     del model
-    r, psi = q[:, :3], q[:, 3:]
-    q_r, q_psi = generalized_forces[:, :3], generalized_forces[:, 3:]
-    m_psi = jax.vmap(lambda p, f: crv_to_dcm(p) @ (crv_tangent_inv(p).T @ f))(psi, q_psi)
-    force = jnp.sum(q_r, axis=0)
-    moment = jnp.sum(jnp.cross(r, q_r) + m_psi, axis=0)
-    return jnp.concatenate([force, moment])
+    return jnp.sum(jax.vmap(node_resultant)(q, generalized_forces), axis=0)
 
 
 def equations_of_motion(model: BeamModel, q, q_dot, q_ddot, nu, nu_dot, loads: BeamLoads,

@@ -80,15 +80,21 @@ def _lumped_eom(qn, qn_dot, qn_ddot, nu, nu_dot, data):
     return _inertial(kinetic, qn, qn_dot, qn_ddot, nu, nu_dot)
 
 
+def node_resultant(q_node, generalized):
+    """Force (N) and moment about the origin of A (N m), in A (6,), equivalent to a generalised
+    force ``generalized`` (6,) conjugate to the nodal DOFs ``q_node = [R_a, psi]``: a virtual rigid
+    motion ``(dr, dtheta)`` moves the node by ``dr + dtheta x R`` and rotates it by ``dpsi =
+    T^-1 C^T dtheta``, so ``F = Q_R`` and ``M = R x Q_R + C T^-T Q_psi``."""
+    psi = q_node[3:]
+    m_psi = crv_to_dcm(psi) @ (crv_tangent_inv(psi).T @ generalized[3:])
+    return jnp.concatenate([generalized[:3], jnp.cross(q_node[:3], generalized[:3]) + m_psi])
+
+
 def _nodal_eom(qn, gravity_a, data):
     """Minus the generalised external force on a node and minus its rigid-body resultant."""
     mass, first, dead, follower = data
-    q_node = qn[0]
-    f = _nodal_gravity_and_load(q_node, gravity_a, mass, first, dead, follower)
-    psi = q_node[3:]
-    m_psi = crv_to_dcm(psi) @ (crv_tangent_inv(psi).T @ f[3:])
-    res = jnp.concatenate([f[:3], jnp.cross(q_node[:3], f[:3]) + m_psi])
-    return -f[None], -res
+    f = _nodal_gravity_and_load(qn[0], gravity_a, mass, first, dead, follower)
+    return -f[None], -node_resultant(qn[0], f)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -164,4 +170,4 @@ def eom_jacobian(model, loads, q, q_dot, q_ddot, nu, nu_dot, gravity_a, stiffnes
     return jac
 
 
-__all__ = ["eom_residual", "eom_jacobian"]
+__all__ = ["eom_residual", "eom_jacobian", "node_resultant"]

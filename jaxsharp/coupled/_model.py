@@ -14,7 +14,6 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ..beam import BeamLoads, BeamModel, zero_loads
-from ..rotation import crv_to_dcm
 from ._mapping import AttachedSurface, lattice_from_beam
 
 
@@ -143,16 +142,6 @@ def rigid_body_resultant(model: AeroelasticModel, q, generalized) -> Float[Array
     by ``dpsi = T^-1 C^T dtheta``, so ``F = sum Q_R`` and
     ``M = sum R x Q_R + C T^-T Q_psi``.
     """
-    from ..rotation import crv_tangent_inv
+    from ..beam import rigid_resultants
 
-    r = q[:, :3]
-    f = jnp.sum(generalized[:, :3], axis=0)
-
-    def moment(q_node, g_node):
-        c = crv_to_dcm(q_node[3:])
-        t_inv = crv_tangent_inv(q_node[3:])
-        return c @ (t_inv.T @ g_node[3:])
-
-    m = jnp.sum(jnp.cross(r, generalized[:, :3]), axis=0) + jnp.sum(
-        jax.vmap(moment)(q, generalized), axis=0)
-    return jnp.concatenate([f, m])
+    return rigid_resultants(model.beam, q, generalized)
