@@ -13,7 +13,10 @@ for ``hale`` (flexible) and ``hale`` with all stiffness x 1e3 (rigid), full defa
 nodes, 327 unknowns, 176 panels) unless ``--mesh small``. The Newton steps and the trimmed AoA
 are printed so the rows can be checked to solve the same problem. Then one weakly coupled time
 step of the trimmed aircraft (prescribed and free wake, 40 wake rows) and, measured alone in the
-same run, its UVLM step and its beam Newmark step (their share of the coupled step).
+same run, its UVLM step and its beam Newmark step (their share of the coupled step). The
+weakly coupled step is timed for reference only: on ``hale`` the weakly coupled march is
+unstable (added mass of the light tail and fin), and the strongly coupled step with two relaxed
+sub-iterations (three aero-structure passes) is the one used for flight.
 """
 
 from __future__ import annotations
@@ -92,8 +95,9 @@ def _time_fn(fn, args, repeats):
 
 
 def step_rows(repeats: int, mesh: dict, m_wake: int = 40):
-    """One coupled step of the trimmed HALE (weak coupling), prescribed and free wake, and its
-    two parts measured alone: the UVLM step on the same lattice and the Newmark beam step."""
+    """One coupled step of the trimmed HALE (weak and strong coupling), prescribed and free wake,
+    and its two parts measured alone: the UVLM step on the same lattice and the Newmark beam
+    step."""
     import equinox as eqx
 
     from jaxsharp.beam import newmark_solve
@@ -110,20 +114,23 @@ def step_rows(repeats: int, mesh: dict, m_wake: int = 40):
     model = hale(**mesh)
     u = 30.0
     sol = trim(model, jnp.asarray(u))
-    dt = 1.0 / 4 / u
+    dt = 1.0 / mesh.get("m_chordwise", 4) / u
     thrust = sol.thrust * jnp.ones(model.n_thrust)
     n_panels = sum(s.shape[0] * s.shape[1] for s in model.surfaces)
     n_wake = sum(m_wake * s.shape[1] for s in model.surfaces)
     size = f"{n_panels}+{n_wake}"
     rows = []
     for wake_name, wake in (("prescribed", None), ("free", FreeWake())):
-        settings = CoupledSettings(free_flying=True, m_wake=m_wake, wake=wake)
-        state = trimmed_initial_state(model, sol, dt, settings, u)
-        step = eqx.filter_jit(lambda m, st, c=sol.controls, th=thrust, se=settings:
-                              coupled_step(m, st, c, th, dt, se))
-        first, run = _time_fn(step, (model, state), repeats)
-        rows.append((f"coupled step, {wake_name} wake", size, first, run, 0, 0.0))
-        _print_row(rows[-1])
+        for n_sub in (0, 2):
+            settings = CoupledSettings(free_flying=True, m_wake=m_wake, wake=wake,
+                                       n_subiterations=n_sub)
+            state = trimmed_initial_state(model, sol, dt, settings, u)
+            step = eqx.filter_jit(lambda m, st, c=sol.controls, th=thrust, se=settings:
+                                  coupled_step(m, st, c, th, dt, se))
+            first, run = _time_fn(step, (model, state), repeats)
+            kind = "weak" if n_sub == 0 else f"strong, {n_sub} sub-it."
+            rows.append((f"coupled step, {wake_name} wake, {kind}", size, first, run, 0, 0.0))
+            _print_row(rows[-1])
 
         def aero(m, st, se=settings):
             b = _predict(st.beam, dt)

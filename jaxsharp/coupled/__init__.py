@@ -8,6 +8,8 @@ from ._dynamics import coupled_initial_state as coupled_initial_state
 from ._dynamics import coupled_simulate as coupled_simulate
 from ._dynamics import coupled_step as coupled_step
 from ._dynamics import trimmed_initial_state as trimmed_initial_state
+from ._inputs import doublet as doublet
+from ._inputs import step_input as step_input
 from ._mapping import AttachedSurface as AttachedSurface
 from ._mapping import ControlChannel as ControlChannel
 from ._mapping import attach_surface as attach_surface

@@ -14,8 +14,14 @@ One pure step ``t -> t + dt`` (DESIGN.md §5):
    the propellers' thrust (follower) and gravity (rotating with the attitude).
 
 With ``n_subiterations = k > 0`` (strong coupling) steps 2-4 are repeated ``k`` more times, each
-from the same state at ``t`` with the latest structure at ``t + dt``, so the aerodynamic and
-structural states at ``t + dt`` agree; the last change of the structure is reported.
+from the same state at ``t``, on a structure at ``t + dt`` relaxed between the previous input and
+output (Aitken's dynamic relaxation, starting from ``relaxation``), so the aerodynamic and
+structural states at ``t + dt`` agree; the last fixed-point residual of the structure is
+reported. Relaxation matters when light members carry large aerodynamic added mass: on the
+``hale`` aircraft the tail and fin (0.08 kg/m, 1 m chord) have about as much added mass as
+structural mass in roll, and the weakly coupled march (and plain Gauss-Seidel sub-iterations)
+is then unstable at a growth of about 1.2 per step, whatever ``dt`` (the classic added-mass
+instability of partitioned schemes).
 
 Everything is a pure function of arrays, marched with ``lax.scan`` and checkpointed per step, so
 any output is differentiable in forward and reverse mode with respect to the model, the initial
@@ -69,28 +75,43 @@ class CoupledSettings(eqx.Module):
 
     ``newmark``: beam integrator (its ``free_flying`` must match the model); ``wake``: UVLM wake
     convection (prescribed, free or frozen); ``n_subiterations``: 0 = weak (loose) coupling, k > 0
-    = strong coupling with k extra aero-structure passes per step; ``m_wake``: wake rows (fixed
-    wake length ``m_wake U dt``).
+    = strong coupling with k extra aero-structure passes per step; ``relaxation``: the first
+    sub-iteration's under-relaxation factor (0 < relaxation <= 1; later ones by Aitken's rule,
+    module docstring); ``m_wake``: wake rows (fixed
+    wake length ``m_wake U dt``); ``far_wake``: close the wake with a semi-infinite last row
+    (default; :mod:`jaxsharp.uvlm._wake`), as the steady horseshoe wake of trim and the static
+    solution does. Without it the truncated wake ends in a starting vortex ``m_wake U dt``
+    behind each trailing edge: on an aircraft whose tail sits about one wake length behind the
+    wing it changes the tail load, and the trimmed state is no equilibrium of the march.
     """
 
     newmark: Newmark
     wake: WakeConvection = eqx.field(static=True)
     n_subiterations: int = eqx.field(static=True)
+    relaxation: float = eqx.field(static=True)
     m_wake: int = eqx.field(static=True)
+    far_wake: bool = eqx.field(static=True)
 
     def __init__(self, newmark: Newmark | None = None, *, wake: WakeConvection | None = None,
-                 n_subiterations: int = 0, m_wake: int = 40, free_flying: bool = True):
+                 n_subiterations: int = 0, relaxation: float = 0.5, m_wake: int = 40,
+                 free_flying: bool = True, far_wake: bool = True):
         self.newmark = (Newmark(free_flying=free_flying, reference_node=0) if newmark is None
                         else newmark)
         self.wake = PrescribedWake() if wake is None else wake
         self.n_subiterations = int(n_subiterations)
         self.m_wake = int(m_wake)
+        self.far_wake = bool(far_wake)
+        self.relaxation = float(relaxation)
+        if not 0.0 < self.relaxation <= 1.0:
+            raise ValueError(f"CoupledSettings.relaxation must be in (0, 1], got "
+                             f"{self.relaxation}.")
         if self.n_subiterations < 0:
             raise ValueError(f"CoupledSettings.n_subiterations must be >= 0, got "
                              f"{self.n_subiterations}.")
-        if self.m_wake < 1:
-            raise ValueError(f"CoupledSettings.m_wake (wake rows) must be >= 1, got "
-                             f"{self.m_wake}.")
+        if self.m_wake < 1 + self.far_wake:
+            raise ValueError(f"CoupledSettings.m_wake (wake rows) must be >= "
+                             f"{1 + self.far_wake}{' with far_wake' if self.far_wake else ''}, "
+                             f"got {self.m_wake}.")
 
 
 class CoupledState(eqx.Module):
@@ -114,7 +135,9 @@ class CoupledOutputs(eqx.Module):
     ``aero_force_a``, ``aero_moment_a`` (3,) total aerodynamic force and moment about the origin
     of A; ``lift`` N; ``controls`` (c,) rad; ``thrust`` (p,) N; ``newton_result``,
     ``newton_steps`` of the beam step; ``coupling_change`` m: the largest nodal displacement
-    change in the last strong-coupling pass (0 for weak coupling).
+    between the structure the last aerodynamic pass was computed on and the structure it
+    produced (strong coupling: the last fixed-point residual; weak coupling: the predictor's
+    error).
     """
 
     time: Float[Array, ""]
@@ -166,6 +189,15 @@ def _monitor(model: AeroelasticModel):
     return tip, root_element
 
 
+def _far_wake_length(lat):
+    """Length (m) of the far-wake closure: that of the steady horseshoe wakes of trim and the
+    static solution (1000 times the largest lattice extent)."""
+    from ._static import _WAKE_LENGTH_FACTOR
+
+    ext = jnp.max(jnp.stack([jnp.max(jnp.abs(s.vertices_a)) for s in lat]))
+    return _WAKE_LENGTH_FACTOR * jnp.maximum(ext, 1.0)
+
+
 def _flow(model: AeroelasticModel, beam: DynamicState, u_inf_a, field):
     c_ga = quat_to_dcm(beam.quat_ga)
     if model.free_flying:
@@ -182,6 +214,21 @@ def _predict(beam: DynamicState, dt) -> DynamicState:
     quat = quat_ga_step(beam.quat_ga, beam.w_a, w_a, dt)
     pos = position_g_step(beam.position_g, beam.quat_ga, quat, beam.v_a, v_a, dt)
     return DynamicState(q, q_dot, beam.q_ddot, v_a, w_a, beam.v_a_dot, beam.w_a_dot, quat, pos)
+
+
+def _fixed_point_residual(beam_out: DynamicState, beam_in: DynamicState, dt):
+    """Change of what the lattice sees (displacements, and rates times ``dt``: metres and
+    radians) between the structure a pass started from and the one it returned, flat."""
+    d = [beam_out.q - beam_in.q, dt * (beam_out.q_dot - beam_in.q_dot),
+         dt * (beam_out.v_a - beam_in.v_a), dt * (beam_out.w_a - beam_in.w_a)]
+    return jnp.concatenate([x.reshape(-1) for x in d])
+
+
+def _relax(beam_in: DynamicState, beam_out: DynamicState, omega) -> DynamicState:
+    """``beam_in + omega (beam_out - beam_in)`` field by field (quaternion renormalized)."""
+    mixed = jax.tree_util.tree_map(lambda a, b: a + omega * (b - a), beam_in, beam_out)
+    return eqx.tree_at(lambda s: s.quat_ga, mixed,
+                       mixed.quat_ga / jnp.linalg.norm(mixed.quat_ga))
 
 
 def _check(model: AeroelasticModel, settings: CoupledSettings):
@@ -206,7 +253,8 @@ def _aero_structure_pass(model, state, beam_next, controls, thrust, dt, settings
     lat, vel = lattice(model, beam_next.q, beam_next.q_dot, controls, controls_dot)
     flow = _flow(model, beam_next, u_inf_a, field)
     aero, loads = uvlm_step(lat, vel, flow, state.aero, dt, model.rho, wake=settings.wake,
-                            core_radius=model.core_radius, throw=False)
+                            core_radius=model.core_radius, throw=False,
+                            far_wake=settings.far_wake)
     nodal = nodal_aero_loads(model.surfaces, model.beam.n_nodes, beam_next.q, lat,
                              loads.panel_force_a)
     beam_loads = structural_loads(model, nodal, thrust, jnp.zeros(3))
@@ -237,16 +285,28 @@ def coupled_step(model: AeroelasticModel, state: CoupledState, controls, thrust,
     beam, aero, loads, stats = _aero_structure_pass(
         model, state, _predict(state.beam, dt), controls, thrust, dt, settings, u_inf_a, field,
         gravity_g)
-    change = jnp.zeros(())
+    beam_in = _predict(state.beam, dt)
+    change = jnp.max(jnp.abs(beam.q[:, :3] - beam_in.q[:, :3]))
     if settings.n_subiterations:
-        def body(_, carry):
-            beam_k, _, _, _, _ = carry
-            out = _aero_structure_pass(model, state, beam_k, controls, thrust, dt, settings,
+        def body(k, carry):
+            beam_in, r_prev, omega, beam, aero, loads, stats, _ = carry
+            r = _fixed_point_residual(beam, beam_in, dt)
+            dr = r - r_prev
+            den = jnp.dot(dr, dr)
+            aitken = -omega * jnp.dot(r_prev, dr) / jnp.where(den > 0.0, den, 1.0)
+            omega = jnp.where((k == 0) | (den <= 0.0), settings.relaxation,
+                              jnp.clip(aitken, 0.05, 1.0))
+            beam_in = _relax(beam_in, beam, omega)
+            out = _aero_structure_pass(model, state, beam_in, controls, thrust, dt, settings,
                                        u_inf_a, field, gravity_g)
-            return (*out, jnp.max(jnp.abs(out[0].q[:, :3] - beam_k.q[:, :3])))
+            return (beam_in, r, omega, *out,
+                    jnp.max(jnp.abs(out[0].q[:, :3] - beam_in.q[:, :3])))
 
-        beam, aero, loads, stats, change = jax.lax.fori_loop(
-            0, settings.n_subiterations, body, (beam, aero, loads, stats, change))
+        r0 = _fixed_point_residual(beam, beam_in, dt)
+        carry = (beam_in, jnp.zeros_like(r0), jnp.asarray(settings.relaxation), beam, aero,
+                 loads, stats, change)
+        _, _, _, beam, aero, loads, stats, change = jax.lax.fori_loop(
+            0, settings.n_subiterations, body, carry)
 
     new = CoupledState(beam, aero, controls)
     return new, _outputs(model, new, loads, thrust, stats, change)
@@ -303,7 +363,8 @@ def coupled_initial_state(model: AeroelasticModel, dt, settings: CoupledSettings
     lat, vel = lattice(model, beam0.q, None, controls, None)
     flow = _flow(model, beam0, u_inf_a, field)
     aero = init_state(lat, flow, dt, settings.m_wake, steady=steady_wake,
-                      core_radius=model.core_radius)
+                      core_radius=model.core_radius,
+                      far_wake_length=_far_wake_length(lat) if settings.far_wake else None)
     return CoupledState(beam0, aero, controls)
 
 

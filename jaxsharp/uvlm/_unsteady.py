@@ -30,7 +30,15 @@ from ._system import (
     unflatten,
     wake_system,
 )
-from ._wake import FreeWake, FrozenWake, PrescribedWake, WakeConvection, shift_rows, straight_wake
+from ._wake import (
+    FreeWake,
+    FrozenWake,
+    PrescribedWake,
+    WakeConvection,
+    close_far_wake,
+    shift_rows,
+    straight_wake,
+)
 
 _PRESCRIBED = PrescribedWake()
 
@@ -74,10 +82,15 @@ def _convection_velocity(wake, data, flow, t, wake_vertices_a, u_total_extra, fr
 
 @jit_entry
 def init_state(lattice, flow, dt, m_wake: int, *, lattice_velocity_a=None, t0=0.0,
-               steady: bool = False, core_radius=1e-6, chunk_size: int | None = None) -> UVLMState:
+               steady: bool = False, core_radius=1e-6, chunk_size: int | None = None,
+               far_wake_length=None) -> UVLMState:
     """Initial state: a straight wake of ``m_wake`` rows convected from the trailing edge with the
     air velocity there, zero circulation (impulsive start) or, with ``steady=True``, the steady
-    solution on that same wake (an equilibrium of :func:`uvlm_step` in steady flow)."""
+    solution on that same wake (an equilibrium of :func:`uvlm_step` in steady flow).
+
+    ``far_wake_length`` (m, optional): close the wake (:mod:`._wake`): the last row reaches that
+    far along the reference wind ``u_inf_a - v_a``; march it with ``uvlm_step(...,
+    far_wake=True)``, which keeps it so. ``m_wake >= 2`` then."""
     lattice = validate_lattice(lattice)
     if m_wake < 1:
         raise ValueError(f"m_wake (wake rows) must be >= 1; got {m_wake}.")
@@ -87,6 +100,11 @@ def init_state(lattice, flow, dt, m_wake: int, *, lattice_velocity_a=None, t0=0.
     dt = jnp.asarray(dt, dtype=jnp.float64)
     wakes = tuple(straight_wake(g.ring_vertices_a[-1], flow(g.ring_vertices_a[-1], t0), dt,
                                 m_wake) for g in data.geometry)
+    if far_wake_length is not None:
+        if m_wake < 2:
+            raise ValueError(f"init_state: a closed far wake needs m_wake >= 2; got {m_wake}.")
+        wakes = tuple(close_far_wake(w, flow.u_inf_a - flow.v_a, far_wake_length)
+                      for w in wakes)
     if steady:
         gam = steady_circulation(data, flow, t0, wakes, core_radius, chunk_size)
         wgam = tuple(jnp.broadcast_to(g[-1], (m_wake, g.shape[1])) for g in gam)
@@ -100,7 +118,7 @@ def init_state(lattice, flow, dt, m_wake: int, *, lattice_velocity_a=None, t0=0.
 @jit_entry
 def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
               wake: WakeConvection = _PRESCRIBED, core_radius=1e-6, moment_point_a=None,
-              chunk_size: int | None = None, throw: bool = True):
+              chunk_size: int | None = None, throw: bool = True, far_wake: bool = False):
     """One UVLM time step ``state(t) -> state(t + dt)`` and the loads at ``t + dt``.
 
     Args:
@@ -118,6 +136,9 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
             to ``PAIR_BUDGET`` (2^20) target-segment pairs, else chunks of that many pairs.
         throw: raise (``eqx.error_if``) on a non-finite circulation; False leaves NaNs in the
             output for vmapped sweeps.
+        far_wake: static; the state's wake is closed (``init_state(far_wake_length=...)``):
+            after convection the last row's downstream edge is put back at its previous
+            distance beyond the row before it, along the reference wind ``u_inf_a - v_a``.
     Returns: ``(new_state, UVLMLoads)``.
     """
     lattice = validate_lattice(lattice)
@@ -141,7 +162,11 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
                 incr = incr.at[0].set(dt * u[0])
             else:
                 incr = dt * u
-            new_wv.append(shift_rows(g.ring_vertices_a[-1], w + incr))
+            shifted = shift_rows(g.ring_vertices_a[-1], w + incr)
+            if far_wake:
+                far = jnp.linalg.norm(w[-1] - w[-2], axis=-1)
+                shifted = close_far_wake(shifted, flow.u_inf_a - flow.v_a, far)
+            new_wv.append(shifted)
         new_wg.append(shift_rows(gam[-1], wg))
     new_wv, new_wg = tuple(new_wv), tuple(new_wg)
 
@@ -179,7 +204,8 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
 @jit_entry
 def simulate(inputs, state: UVLMState, dt, n_steps: int, rho, *,
              wake: WakeConvection = _PRESCRIBED, core_radius=1e-6, moment_point_a=None,
-             chunk_size: int | None = None, throw: bool = True, checkpoint: bool = False):
+             chunk_size: int | None = None, throw: bool = True, checkpoint: bool = False,
+             far_wake: bool = False):
     """March :func:`uvlm_step` ``n_steps`` times with ``lax.scan`` (prescribed motion).
 
     Args:
@@ -187,6 +213,7 @@ def simulate(inputs, state: UVLMState, dt, n_steps: int, rho, *,
             (tuple of :class:`Surface`), its vertex velocities and the :class:`FlowConditions` at
             time ``t`` (s).
         checkpoint: wrap each step in ``eqx.filter_checkpoint`` (reverse-mode memory).
+        far_wake: the state's wake is closed (see :func:`uvlm_step`).
     Returns: ``(final_state, loads)`` with every :class:`UVLMLoads` leaf stacked over steps.
     """
     dt = jnp.asarray(dt, dtype=jnp.float64)
@@ -194,7 +221,8 @@ def simulate(inputs, state: UVLMState, dt, n_steps: int, rho, *,
     def body(st, _):
         lat, vel, flow = inputs(st.time + dt)
         return uvlm_step(lat, vel, flow, st, dt, rho, wake=wake, core_radius=core_radius,
-                         moment_point_a=moment_point_a, chunk_size=chunk_size, throw=throw)
+                         moment_point_a=moment_point_a, chunk_size=chunk_size, throw=throw,
+                         far_wake=far_wake)
 
     if checkpoint:
         body = eqx.filter_checkpoint(body)

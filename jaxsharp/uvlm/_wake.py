@@ -5,6 +5,13 @@ circulations ``(M_wake, N)``. Row 0 is attached to the trailing edge of the ring
 step the rows shift by one (the oldest is dropped: truncation), the new row 0 takes the
 trailing-edge ring's circulation of the previous step (Kutta condition / Kelvin's theorem) and the
 old vertices move by ``dt`` times their convection velocity.
+
+Far-wake closure (optional, ``far_wake``): the last row's downstream edge is pushed far away
+along the reference relative wind, so the last row is a semi-infinite horseshoe carrying the
+oldest kept circulation. Truncation then no longer leaves a starting vortex ``M_wake U dt``
+behind the trailing edge, whose induced velocity is felt by surfaces downstream (a tail one
+wake length behind the wing sees it fully), and the steady solution on the wake buffer equals
+the steady horseshoe solution.
 """
 
 import equinox as eqx
@@ -43,6 +50,14 @@ class FrozenWake(WakeConvection):
 def shift_rows(new_row0, rows):
     """Prepend ``new_row0`` (shape of ``rows[0]``) and drop the oldest row of ``rows``."""
     return jnp.concatenate([new_row0[None], rows[:-1]], axis=0)
+
+
+def close_far_wake(wake_vertices_a, direction_a, length):
+    """Move the last vertex row of ``wake_vertices_a`` (M_wake+1, N+1, 3) to ``length`` (m, array
+    or (N+1,)) beyond the row before it, along the unit vector of ``direction_a`` (3,)."""
+    e = direction_a / jnp.linalg.norm(direction_a)
+    length = jnp.broadcast_to(length, wake_vertices_a.shape[1:2])
+    return wake_vertices_a.at[-1].set(wake_vertices_a[-2] + length[:, None] * e)
 
 
 def straight_wake(trailing_edge_a, velocity_a, dt, m_wake):

@@ -1,0 +1,132 @@
+"""Nonlinear time marching of the free-flying aircraft (UVLM + free-flying Newmark beam).
+
+- The trimmed ``hale`` marched without any disturbance stays trimmed for 10 s. Two ingredients
+  make the trimmed state an equilibrium of the march: the wake is closed by a semi-infinite last
+  row (the steady horseshoe wake of trim; a 10-chord truncated wake ends in a starting vortex
+  right under the tail and pitched the aircraft up 0.8 deg in 0.5 s), and the coupling is strong
+  (relaxed sub-iterations): the weakly coupled march is unstable, a fuselage-torsion /
+  antisymmetric wing mode growing by about 1.2 per step from round-off whatever dt (tail and fin,
+  0.08 kg/m with a 1 m chord, carry about as much aerodynamic added mass as structural mass).
+- Without air and gravity the free aircraft conserves its linear and angular momentum (in G).
+- The aircraft answers an elevator input in the right sense (trailing edge up pitches it up).
+
+The model is a coarse ``hale`` (8 wing, 2 tail, 1 fin, 2 fuselage elements; 2 chordwise panels,
+U dt = c / 2) so that the 10 s march (600 steps) stays cheap; the physics checked does not
+depend on the mesh.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsharp.beam import Newmark
+from jaxsharp.beam._dynamics import momentum_g
+from jaxsharp.cases import HALE_SPEED, hale
+from jaxsharp.coupled import (
+    CoupledSettings,
+    coupled_initial_state,
+    coupled_simulate,
+    trim,
+    trimmed_initial_state,
+)
+
+M_CHORD = 2
+DT = 1.0 / M_CHORD / HALE_SPEED  # U dt = one panel chord
+N_10S = int(round(10.0 / DT))
+
+
+def _model():
+    return hale(n_wing=8, n_tail=2, n_fin=1, n_fuselage=2, m_chordwise=M_CHORD)
+
+
+def _settings(model, n_subiterations=2):
+    return CoupledSettings(Newmark(0.02, free_flying=True, reference_node=model.reference_node),
+                           m_wake=10 * M_CHORD, n_subiterations=n_subiterations)
+
+
+@eqx.filter_jit
+def _trimmed_march(model, sol, controls):
+    settings = _settings(model)
+    s0 = trimmed_initial_state(model, sol, DT, settings, HALE_SPEED)
+    thrust = sol.thrust * jnp.ones(model.n_thrust)
+    return s0, coupled_simulate(model, s0, DT, N_10S, settings, controls=controls,
+                                thrust=thrust, throw=False)
+
+
+@pytest.fixture(scope="module")
+def trimmed():
+    model = _model()
+    sol = trim(model, jnp.asarray(HALE_SPEED))
+    assert int(sol.result) == 0
+    return model, sol
+
+
+def test_trimmed_aircraft_stays_trimmed_for_10_s(trimmed):
+    # Bounds: body velocities 1e-3 m/s, pitch 1e-3 deg, tip deflection 1e-4 m over 10 s. The
+    # trimmed state is an equilibrium of the discrete march up to the trim and beam-Newton
+    # tolerances, so the drift is at round-off level (measured ~1e-9); the bounds leave room
+    # for the slow phugoid that a 1e-6 imbalance would excite over 10 s.
+    model, sol = trimmed
+    controls = jnp.broadcast_to(sol.controls, (N_10S, model.n_controls))
+    s0, run = _trimmed_march(model, sol, controls)
+    out = run.outputs
+    assert np.all(np.asarray(out.newton_result) == 0)
+    dv = np.abs(np.asarray(out.v_a) - np.asarray(s0.beam.v_a)).max()
+    dw = np.abs(np.asarray(out.w_a)).max()
+    dpitch = np.rad2deg(np.abs(np.asarray(out.euler[:, 1]) - float(sol.alpha)).max())
+    droll = np.rad2deg(np.abs(np.asarray(out.euler[:, [0, 2]])).max())
+    dtip = np.abs(np.asarray(out.tip_deflection) - float(out.tip_deflection[0])).max()
+    print(f"10 s trimmed march: |dv| {dv:.2e} m/s, |w| {dw:.2e} rad/s, pitch {dpitch:.2e} deg,"
+          f" roll/yaw {droll:.2e} deg, tip {dtip:.2e} m, coupling residual "
+          f"{float(np.max(out.coupling_change)):.1e} m")
+    assert dv < 1e-3 and dw < 1e-3
+    assert dpitch < 1e-3 and droll < 1e-3
+    assert dtip < 1e-4
+
+
+def test_elevator_input_pitches_the_aircraft(trimmed):
+    # A 1-degree trailing-edge-up elevator step (a negative deflection: positive is trailing
+    # edge down) pushes the tail down and must raise the nose. With x_a aft and z_a up, nose-up
+    # is a positive rotation about y_a, i.e. a growing Euler pitch angle.
+    model, sol = trimmed
+    k = model.control_names.index("elevator")
+    step = sol.controls.at[k].add(-np.deg2rad(1.0))
+    n = N_10S
+    controls = jnp.broadcast_to(step, (n, model.n_controls))
+    _, run = _trimmed_march(model, sol, controls)
+    out = run.outputs
+    assert np.all(np.asarray(out.newton_result) == 0)
+    pitch = np.rad2deg(np.asarray(out.euler[:, 1]) - float(sol.alpha))
+    print(f"elevator step -1 deg: pitch change after 1 s {pitch[int(1 / DT)]:.3f} deg")
+    assert pitch[int(1 / DT)] > 0.05
+
+
+@eqx.filter_jit
+def _drift_march(model, n_steps, dt):
+    settings = _settings(model, n_subiterations=0)
+    q_dot = jnp.zeros((model.beam.n_nodes, 6)).at[:, 2].set(
+        0.2 * model.beam.node_positions_a[:, 1] / 16.0)
+    s0 = coupled_initial_state(model, dt, settings, v_a=jnp.array([-10.0, 0.5, 1.0]),
+                               w_a=jnp.array([0.2, -0.1, 0.3]), q_dot=q_dot)
+    run = coupled_simulate(model, s0, dt, n_steps, settings, throw=False)
+    return s0, run
+
+
+def test_free_aircraft_without_air_and_gravity_conserves_momentum():
+    # Air density 1e-12 and no gravity: only the structure moves (spin + flapping), so p_g and
+    # h_g are constants of the motion; Newmark conserves them to O(dt^2). Bounds as for the beam
+    # alone (tests/test_beam_dynamics.py): 1e-3 (linear) and 1e-2 (angular) relative.
+    model = eqx.tree_at(lambda m: (m.rho, m.gravity), _model(),
+                        (jnp.asarray(1e-12), jnp.asarray(0.0)))
+    s0, run = _drift_march(model, 400, jnp.asarray(5e-3))
+    assert np.all(np.asarray(run.outputs.newton_result) == 0)
+    m0 = np.asarray(momentum_g(model.beam, s0.beam))
+    m1 = np.asarray(momentum_g(model.beam, run.final.beam))
+    dp = np.abs(m1[:3] - m0[:3]).max() / np.linalg.norm(m0[:3])
+    dh = np.abs(m1[3:] - m0[3:]).max() / np.linalg.norm(m0[3:])
+    moved = np.abs(np.asarray(run.final.beam.position_g)).max()
+    print(f"momentum drift over 2 s: linear {dp:.2e}, angular {dh:.2e}; flew {moved:.1f} m")
+    assert moved > 10.0  # it did fly
+    assert dp < 1e-3 and dh < 1e-2
