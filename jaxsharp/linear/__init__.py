@@ -6,9 +6,15 @@
 ``jax.linearize`` tangent map of the step). ``eigen`` computes discrete and continuous
 eigenvalues (dense QZ after exact elimination of constraint rows, or shift-invert Arnoldi),
 ``flight_mode_labels`` names them, ``eigen_sweep``/``find_crossings``/``flutter_speed`` give
-flutter and divergence, the flutter speed being differentiable.
+flutter and divergence, the flutter speed being differentiable. ``linearize_trimmed_aircraft``
+and ``aircraft_stability`` give the labelled flight and aeroelastic modes of a trimmed
+free-flying aircraft.
 """
 
+from ._aircraft import AircraftLinearization as AircraftLinearization
+from ._aircraft import aircraft_stability as aircraft_stability
+from ._aircraft import kinetic_energy_scales as kinetic_energy_scales
+from ._aircraft import linearize_trimmed_aircraft as linearize_trimmed_aircraft
 from ._coupled import coupled_equilibrium as coupled_equilibrium
 from ._coupled import coupled_residual as coupled_residual
 from ._coupled import coupled_state_vector as coupled_state_vector

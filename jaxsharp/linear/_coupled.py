@@ -10,12 +10,28 @@ circulations convect row by row) the linear state is (Eq. 16 of the seed, clampe
          gamma, gamma_dot (bound rings, M x N per surface), gamma_wake (M_wake x N per surface),
          controls (c,: the deflections at t, whose rate over a step moves the lattice)]
 
-Clamped nodes, wake vertex positions and velocities, time, rigid-body velocities and attitude
-are not states: they are held at their equilibrium values (for a clamped model they never
-change). Inputs ``u = [controls (c,) at t + dt, thrust (p,)]``; outputs
-``tip_deflection`` (m, z of the tip node above its reference), ``tip_twist`` (rad, rotation
-parameter psi_y of the tip node) and ``root_bending_moment`` (N m, internal moment about y_b of
-the root element), all deviations from the operating point.
+Clamped nodes, wake vertex positions and velocities and time are not states: they are held at
+their equilibrium values (for a clamped model they never change, nor do the rigid-body
+velocities and attitude).
+
+Free-flying models (``model.free_flying``, e.g. :func:`jaxsharp.cases.hale`) add the rigid body
+(the full state of Eq. 16 of the seed)::
+
+    v_a, w_a (3,): velocity (m/s) and angular velocity (rad/s) of A, in A;
+    v_a_dot, w_a_dot (3,): their rates; euler (3,): attitude (roll, pitch, yaw) (rad)
+
+and the free nodes are all but the reference node (clamped to A). The attitude is carried as
+Euler angles (``quat_ga = euler_to_quat(euler)``; its residual is ``euler+ -
+euler_angles(quat_ga_step(...))``, the Newmark quaternion update), so it has three entries and no
+unit-norm constraint; pitch = +-90 deg is singular. ``position_g`` is not a state: it is held at
+its equilibrium value, which changes nothing in uniform air without a gust. Gravity rotates with
+the attitude; the air seen by the lattice moves with ``u_inf_a - v_a - w_a x r``.
+
+Inputs ``u = [controls (c,) at t + dt, thrust (p,)]``; outputs ``tip_deflection`` (m, z of the
+tip node above its reference), ``tip_twist`` (rad, rotation parameter psi_y of the tip node) and
+``root_bending_moment`` (N m, internal moment about y_b of the root element), plus, in free
+flight, ``v_a`` (3,) m/s, ``w_a`` (3,) rad/s (pitch rate ``w_a[1]``) and ``euler`` (3,) rad; all
+deviations from the operating point.
 
 The matrices are ``jax.jacfwd`` of the step in blocks (beam states / aerodynamic states /
 inputs): a tangent of the aerodynamic states leaves the lattice geometry unchanged, so the
@@ -33,6 +49,8 @@ import numpy as np
 
 from ..beam import element_strains, reference_state
 from ..coupled._dynamics import CoupledState, _monitor, coupled_initial_state, coupled_step
+from ..rigid import euler_angles, quat_ga_step
+from ..rotation import euler_to_quat
 from ._names import make_layout
 from ._statespace import DescriptorStateSpace
 
@@ -41,7 +59,12 @@ __all__ = ["linearize_coupled", "coupled_residual", "coupled_state_vector",
 
 
 def _free_nodes(model) -> np.ndarray:
-    clamped = set(np.asarray(model.beam.clamped_nodes).tolist()) if not model.free_flying else set()
+    """Nodes whose DOFs are states: all but the clamped ones (the reference node in free
+    flight, which is clamped to A)."""
+    if model.free_flying:
+        clamped = {int(model.reference_node)}
+    else:
+        clamped = set(np.asarray(model.beam.clamped_nodes).tolist())
     return np.array([i for i in range(model.beam.n_nodes) if i not in clamped], int)
 
 
@@ -53,15 +76,20 @@ def _surface_keys(model) -> list[str]:
 def coupled_state_vector(model, state: CoupledState) -> dict:
     """The linear state pytree of a :class:`~jaxsharp.coupled.CoupledState` (module docstring):
     ``{'q', 'q_dot', 'q_ddot'}`` (n_free, 6) on the free nodes, ``{'gamma', 'gamma_dot',
-    'gamma_wake'}`` dicts over surfaces, ``'controls'`` (c,)."""
+    'gamma_wake'}`` dicts over surfaces, ``'controls'`` (c,); in free flight also ``'v_a',
+    'w_a', 'v_a_dot', 'w_a_dot'`` (3,) and ``'euler'`` (3,) = ``euler_angles(quat_ga)``."""
     free = _free_nodes(model)
     keys = _surface_keys(model)
     b, a = state.beam, state.aero
-    return {"q": b.q[free], "q_dot": b.q_dot[free], "q_ddot": b.q_ddot[free],
-            "gamma": dict(zip(keys, a.circulation, strict=True)),
-            "gamma_dot": dict(zip(keys, a.circulation_dot, strict=True)),
-            "gamma_wake": dict(zip(keys, a.wake_circulation, strict=True)),
-            "controls": state.controls}
+    x = {"q": b.q[free], "q_dot": b.q_dot[free], "q_ddot": b.q_ddot[free],
+         "gamma": dict(zip(keys, a.circulation, strict=True)),
+         "gamma_dot": dict(zip(keys, a.circulation_dot, strict=True)),
+         "gamma_wake": dict(zip(keys, a.wake_circulation, strict=True)),
+         "controls": state.controls}
+    if model.free_flying:
+        x.update({"v_a": b.v_a, "w_a": b.w_a, "v_a_dot": b.v_a_dot, "w_a_dot": b.w_a_dot,
+                  "euler": euler_angles(b.quat_ga)})
+    return x
 
 
 def _to_coupled(model, x: dict, state_eq: CoupledState) -> CoupledState:
@@ -71,6 +99,10 @@ def _to_coupled(model, x: dict, state_eq: CoupledState) -> CoupledState:
     beam = eqx.tree_at(lambda s: (s.q, s.q_dot, s.q_ddot), b,
                        (b.q.at[free].set(x["q"]), b.q_dot.at[free].set(x["q_dot"]),
                         b.q_ddot.at[free].set(x["q_ddot"])))
+    if model.free_flying:  # position_g stays at state_eq's
+        beam = eqx.tree_at(lambda s: (s.v_a, s.w_a, s.v_a_dot, s.w_a_dot, s.quat_ga), beam,
+                           (x["v_a"], x["w_a"], x["v_a_dot"], x["w_a_dot"],
+                            euler_to_quat(x["euler"])))
     aero = eqx.tree_at(lambda s: (s.circulation, s.circulation_dot, s.wake_circulation),
                        state_eq.aero,
                        (tuple(x["gamma"][k] for k in keys), tuple(x["gamma_dot"][k] for k in keys),
@@ -101,21 +133,39 @@ def _default_outputs(model, state_eq):
         q = state_eq.beam.q.at[free].set(x["q"])
         strain = element_strains(model.beam, q)[root_element]
         moment = (model.beam.stiffness[root_element] @ strain)[3:]
-        return {"tip_deflection": q[tip, 2] - ref[tip, 2], "tip_twist": q[tip, 4],
-                "root_bending_moment": moment[1]}
+        y = {"tip_deflection": q[tip, 2] - ref[tip, 2], "tip_twist": q[tip, 4],
+             "root_bending_moment": moment[1]}
+        if model.free_flying:
+            y.update({"v_a": x["v_a"], "w_a": x["w_a"], "euler": x["euler"]})
+        return y
 
     return outputs
 
 
+_JVP_CHUNK = 48  # tangent columns per batch: bounds memory (wake-wash tangents ~ T x S x chunk)
+
+
+def _jacfwd_chunked(fn, v0, chunk: int = _JVP_CHUNK):
+    """``jax.jacfwd(fn)(v0)`` with the columns computed ``chunk`` at a time (``lax.map`` over
+    batches of the ``jax.linearize`` tangent map), so memory does not grow with the number of
+    columns (a full ``jacfwd`` of a thousand wake columns needs tens of GB)."""
+    n = v0.shape[0]
+    _, f_jvp = jax.linearize(fn, v0)
+    n_chunks = -(-n // chunk)
+    basis = jnp.eye(n_chunks * chunk, n, dtype=v0.dtype).reshape(n_chunks, chunk, n)
+    cols = jax.lax.map(jax.vmap(f_jvp), basis)  # (n_chunks, chunk, m)
+    return cols.reshape(n_chunks * chunk, -1)[:n].T
+
+
 def _blocked_jacobian(fn, tree, keys_a, keys_b):
     """``d fn / d tree`` (flat rows x flat columns in ``make_layout(tree)`` order) by two
-    ``jacfwd`` over the sub-dicts ``keys_a`` and ``keys_b``: a tangent of one block leaves the
-    other's dependencies (e.g. the lattice geometry) symbolically zero."""
+    forward-mode Jacobians over the sub-dicts ``keys_a`` and ``keys_b``: a tangent of one block
+    leaves the other's dependencies (e.g. the lattice geometry) symbolically zero."""
     full = make_layout(tree, "x")
     ta, tb = {k: tree[k] for k in keys_a}, {k: tree[k] for k in keys_b}
     la, lb = make_layout(ta, "a"), make_layout(tb, "b")
-    ja = jax.jacfwd(lambda v: fn({**la.unravel(v), **tb}))(la.ravel(ta))
-    jb = jax.jacfwd(lambda v: fn({**ta, **lb.unravel(v)}))(lb.ravel(tb))
+    ja = _jacfwd_chunked(lambda v: fn({**la.unravel(v), **tb}), la.ravel(ta))
+    jb = _jacfwd_chunked(lambda v: fn({**ta, **lb.unravel(v)}), lb.ravel(tb))
     where = {n: i for i, n in enumerate(la.names)}
     where.update({n: la.size + i for i, n in enumerate(lb.names)})
     order = np.array([where[n] for n in full.names], int)
@@ -123,6 +173,7 @@ def _blocked_jacobian(fn, tree, keys_a, keys_b):
 
 
 _BEAM_KEYS = ("q", "q_dot", "q_ddot")
+_RIGID_KEYS = ("v_a", "w_a", "v_a_dot", "w_a_dot", "euler")
 _AERO_KEYS = ("controls", "gamma", "gamma_dot", "gamma_wake")
 
 
@@ -149,20 +200,27 @@ def coupled_residual(model, state_eq: CoupledState, dt, settings, u_inf_a):
         lat, vel = lattice(model, struct.q, struct.q_dot, u["controls"], controls_dot)
         aero, loads = uvlm_step(lat, vel, _flow(model, struct, u_inf_a, None), s.aero, dt,
                                 model.rho, wake=settings.wake, core_radius=model.core_radius,
-                                throw=False)
+                                throw=False, far_wake=settings.far_wake)
         nodal = nodal_aero_loads(model.surfaces, model.beam.n_nodes, struct.q, lat,
                                  loads.panel_force_a)
         beam_loads = structural_loads(model, nodal, u["thrust"], jnp.zeros(3))
         rb = newmark_residual(model.beam, sn.beam, s.beam, beam_loads, dt, settings.newmark,
                               gravity_g)
-        return {"q": rb.q[free], "q_dot": rb.q_dot[free], "q_ddot": rb.q_ddot[free],
-                "gamma": {k: xn["gamma"][k] - g for k, g in zip(keys, aero.circulation,
-                                                                  strict=True)},
-                "gamma_dot": {k: xn["gamma_dot"][k] - g for k, g in
-                              zip(keys, aero.circulation_dot, strict=True)},
-                "gamma_wake": {k: xn["gamma_wake"][k] - g for k, g in
-                               zip(keys, aero.wake_circulation, strict=True)},
-                "controls": xn["controls"] - u["controls"]}
+        out = {"q": rb.q[free], "q_dot": rb.q_dot[free], "q_ddot": rb.q_ddot[free],
+               "gamma": {k: xn["gamma"][k] - g for k, g in zip(keys, aero.circulation,
+                                                                 strict=True)},
+               "gamma_dot": {k: xn["gamma_dot"][k] - g for k, g in
+                             zip(keys, aero.circulation_dot, strict=True)},
+               "gamma_wake": {k: xn["gamma_wake"][k] - g for k, g in
+                              zip(keys, aero.wake_circulation, strict=True)},
+               "controls": xn["controls"] - u["controls"]}
+        if model.free_flying:
+            # Newmark relations of nu, rigid-body equations (rb), attitude by the Newmark
+            # quaternion update written on the Euler angles
+            quat = quat_ga_step(s.beam.quat_ga, s.beam.w_a, sn.beam.w_a, dt)
+            out.update({"v_a": rb.v_a, "w_a": rb.w_a, "v_a_dot": rb.v_a_dot,
+                        "w_a_dot": rb.w_a_dot, "euler": xn["euler"] - euler_angles(quat)})
+        return out
 
     return residual
 
@@ -218,8 +276,9 @@ def linearize_coupled(model, state_eq: CoupledState, dt, settings, u_inf_a, *, t
     def r_flat(xn, x, u):
         return rl.ravel(residual(xn, x, u))
 
-    e_mat = _blocked_jacobian(lambda t: r_flat(t, x0, u0), x0, _BEAM_KEYS, _AERO_KEYS)
-    a_mat = -_blocked_jacobian(lambda t: r_flat(x0, t, u0), x0, _BEAM_KEYS, _AERO_KEYS)
+    struct_keys = _BEAM_KEYS + (_RIGID_KEYS if model.free_flying else ())
+    e_mat = _blocked_jacobian(lambda t: r_flat(t, x0, u0), x0, struct_keys, _AERO_KEYS)
+    a_mat = -_blocked_jacobian(lambda t: r_flat(x0, t, u0), x0, struct_keys, _AERO_KEYS)
     uf0 = us.ravel(u0)
     b_mat = (-jax.jacfwd(lambda v: r_flat(x0, x0, us.unravel(v)))(uf0) if us.size
              else jnp.zeros((xs.size, 0)))
@@ -249,14 +308,16 @@ def coupled_equilibrium(model, u_inf, alpha, dt, settings, *, q=None, gravity: b
 
 def equilibrium_residual(model, state_eq: CoupledState, dt, settings, u_inf_a, *, thrust=None):
     """``(beam, aero)``: max |x+ - x| of one :func:`~jaxsharp.coupled.coupled_step` from
-    ``state_eq`` over the beam entries (q in m/rad, rates) and the circulations (m^2/s)."""
+    ``state_eq`` over the beam entries (q in m/rad, rates; in free flight also the rigid-body
+    velocities, their rates and the Euler angles) and the circulations (m^2/s)."""
     thrust = jnp.zeros(model.n_thrust) if thrust is None else thrust
     new, _ = coupled_step(model, state_eq, state_eq.controls, thrust, dt, settings,
                           u_inf_a=u_inf_a)
     x0 = coupled_state_vector(model, state_eq)
     x1 = coupled_state_vector(model, new)
     d = jax.tree_util.tree_map(lambda a, b: jnp.max(jnp.abs(a - b)) if a.size else 0.0, x1, x0)
-    beam = jnp.max(jnp.stack([d["q"], d["q_dot"], d["q_ddot"]]))
+    struct_keys = _BEAM_KEYS + (_RIGID_KEYS if model.free_flying else ())
+    beam = jnp.max(jnp.stack([d[k] for k in struct_keys]))
     aero = jnp.max(jnp.stack(jax.tree_util.tree_leaves(
         {k: d[k] for k in ("gamma", "gamma_wake")})))
     return beam, aero

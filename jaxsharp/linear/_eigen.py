@@ -294,14 +294,17 @@ def flight_mode_labels(eig: Eigen, groups: FlightModeGroups | None = None, *,
                        rigid_threshold: float = 0.5, neutral_s: float = 1e-6,
                        scales: Sequence[float] | None = None) -> tuple[str, ...]:
     """Labels from eigenvector content (``|v_i|^2`` weights, optionally divided by ``scales``
-    per state) and eigenvalue:
+    per state squared; ``inf`` leaves a state out, and a vector with no weight left keeps its
+    unscaled weights) and eigenvalue:
 
     - flexible content (states not in ``groups``) above ``1 - rigid_threshold``:
       ``'aeroelastic'``;
     - rigid, ``|s| < neutral_s``: ``'neutral'``;
     - rigid longitudinal, oscillatory: ``'phugoid'`` (the lowest-frequency one when there are
       several; for a lone one, when speed content exceeds the rest of the longitudinal content)
-      else ``'short period'``; real: ``'longitudinal real'``;
+      else ``'short period'`` (of several others, the lowest-frequency one whose heave and pitch
+      content exceeds its speed content; the rest ``'longitudinal'``); real:
+      ``'longitudinal real'``;
     - rigid lateral, oscillatory: ``'dutch roll'``; real: the fastest real lateral mode
       ``'roll'``, the slowest ``'spiral'`` (a lone one: ``'roll'`` when roll rate dominates its
       lateral content).
@@ -314,7 +317,10 @@ def flight_mode_labels(eig: Eigen, groups: FlightModeGroups | None = None, *,
     s = np.asarray(eig.s)
     w = np.abs(v) ** 2
     if scales is not None:
-        w = w / np.asarray(scales, float)[:, None] ** 2
+        # scales may be inf (entries left out); a vector with nothing left keeps its raw weights
+        ws = w / np.asarray(scales, float)[:, None] ** 2
+        empty = ws.sum(axis=0) <= 1e-300
+        w = np.where(empty[None, :], w, ws)
     w = w / np.maximum(w.sum(axis=0, keepdims=True), 1e-300)
     labels = [""] * len(s)
     long_osc, lat_real = [], []
@@ -343,8 +349,15 @@ def flight_mode_labels(eig: Eigen, groups: FlightModeGroups | None = None, *,
     # conjugate pairs share a frequency: group them before ranking
     freqs = sorted({round(f, 9) for f, _, _ in long_osc})
     if len(freqs) >= 2:
+        # phugoid: the slowest; short period: the slowest of the others not dominated by speed
+        # (heave and pitch); any further longitudinal oscillation: 'longitudinal'
+        heave = [round(f, 9) for f, _, speedy in long_osc if not speedy and
+                 round(f, 9) != freqs[0]]
+        f_sp = min(heave) if heave else freqs[1]
         for f, j, _ in long_osc:
-            labels[j] = "phugoid" if round(f, 9) == freqs[0] else "short period"
+            f = round(f, 9)
+            labels[j] = ("phugoid" if f == freqs[0] else "short period" if f == f_sp
+                         else "longitudinal")
     else:
         for _, j, speedy in long_osc:
             labels[j] = "phugoid" if speedy else "short period"

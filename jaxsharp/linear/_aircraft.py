@@ -1,0 +1,176 @@
+"""Linear model and stability of a trimmed free-flying aircraft (DESIGN.md §6-§7, seed Eq. 16).
+
+:func:`linearize_trimmed_aircraft` trims the aircraft in level flight
+(:func:`~jaxsharp.coupled.trim`), builds the trimmed coupled state
+(:func:`~jaxsharp.coupled.trimmed_initial_state`: attitude pitched by the trimmed AoA, flying
+forward in still air, the steady UVLM solution on a straight frozen wake) and linearizes one
+coupled step there (:func:`linearize_coupled`: structure, rigid-body velocities and rates, Euler
+angles, bound and wake circulations, controls). :func:`aircraft_stability` gives the eigenvalues
+with flight-mode labels (phugoid, short period, Dutch roll, roll, spiral, aeroelastic) from the
+kinetic-energy content of each eigenvector (:func:`kinetic_energy_scales`).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from ._coupled import _free_nodes, equilibrium_residual, linearize_coupled
+from ._eigen import Eigen, FlightModeGroups, eigen, flight_mode_labels
+from ._statespace import DescriptorStateSpace
+
+__all__ = ["AircraftLinearization", "linearize_trimmed_aircraft", "aircraft_stability",
+           "kinetic_energy_scales"]
+
+
+class AircraftLinearization(eqx.Module):
+    """A trimmed aircraft's linear model.
+
+    - ``system``: the :class:`DescriptorStateSpace` of one coupled step (states of
+      :func:`linearize_coupled` for a free-flying model; inputs ``controls`` (aileron, elevator,
+      rudder, rad) and ``thrust`` (N per propeller); outputs ``tip_deflection``, ``tip_twist``,
+      ``root_bending_moment``, ``v_a``, ``w_a``, ``euler``);
+    - ``trim``: the :class:`~jaxsharp.coupled.TrimSolution`; ``state``: the trimmed
+      :class:`~jaxsharp.coupled.CoupledState` (the operating point);
+    - ``u_inf`` (m/s), ``dt`` (s);
+    - ``equilibrium_residual`` (2,): max |x+ - x| of one nonlinear step from the operating point
+      over the structural and rigid-body entries and over the circulations (m^2/s)
+      (:func:`equilibrium_residual`; NaN unless ``check_equilibrium``); small when the trimmed
+      state is a fixed point of the march;
+    - ``mode_scales`` (n_states,): per-state scales for :func:`flight_mode_labels`
+      (:func:`kinetic_energy_scales`).
+    """
+
+    system: DescriptorStateSpace
+    trim: object
+    state: object
+    u_inf: Float[Array, ""]
+    dt: Float[Array, ""]
+    equilibrium_residual: Float[Array, "2"]
+    mode_scales: Float[Array, " n"]
+
+
+def _panel_chord(model):
+    v = model.surfaces[0].offsets_a
+    return jnp.linalg.norm(v[-1, 0] - v[0, 0]) / (v.shape[0] - 1)
+
+
+def kinetic_energy_scales(model, system: DescriptorStateSpace, state) -> Float[Array, " n"]:
+    """Per-state scales ``1 / sqrt(M_ii)`` for the velocity-level states ``q_dot[i,j]``, ``v_a[k]``,
+    ``w_a[k]`` (``M_ii`` the diagonal of the mass matrix of the structure and rigid body at
+    ``state``, the Hessian of :func:`~jaxsharp.beam.kinetic_energy`), ``inf`` for all others.
+
+    With these :func:`flight_mode_labels` weighs an eigenvector's entries by their (diagonal)
+    kinetic energy: rigid-body velocities against deformation rates, independent of units, with
+    displacements, accelerations and circulations left out (the latter are slaved to the motion
+    and carry no mass; a mode with no velocity content at all falls back to unscaled weights).
+    """
+    from ..beam import kinetic_energy
+
+    b = state.beam
+    n = model.beam.n_nodes
+
+    def energy(v):
+        return kinetic_energy(model.beam, b.q, v[:6 * n].reshape(n, 6), v[6 * n:6 * n + 3],
+                              v[6 * n + 3:])
+
+    v0 = jnp.concatenate([b.q_dot.reshape(-1), b.v_a, b.w_a])
+    diag = jnp.diagonal(jax.hessian(energy)(v0))
+    free = _free_nodes(model)
+    where = {f"q_dot[{int(k)},{j}]": 6 * int(k) + j for k in free for j in range(6)}
+    where.update({f"v_a[{k}]": 6 * n + k for k in range(3)})
+    where.update({f"w_a[{k}]": 6 * n + 3 + k for k in range(3)})
+    idx = np.array([where.get(name, -1) for name in system.states.names], int)
+    m = jnp.where(jnp.asarray(idx >= 0), diag[np.maximum(idx, 0)], 0.0)
+    return jnp.where(m > 0.0, 1.0 / jnp.sqrt(jnp.where(m > 0.0, m, 1.0)), jnp.inf)
+
+
+@eqx.filter_jit
+def _linearize_at_trim(model, trim_solution, u_inf, dt, settings, check_equilibrium):
+    from ..coupled import trimmed_initial_state
+
+    state = trimmed_initial_state(model, trim_solution, dt, settings, u_inf)
+    thrust = trim_solution.thrust * jnp.ones(model.n_thrust)
+    ss = linearize_coupled(model, state, dt, settings, jnp.zeros(3), thrust=thrust)
+    if check_equilibrium:
+        res = jnp.stack(equilibrium_residual(model, state, dt, settings, jnp.zeros(3),
+                                             thrust=thrust))
+    else:
+        res = jnp.full(2, jnp.nan)
+    return ss, state, res, kinetic_energy_scales(model, ss, state)
+
+
+def linearize_trimmed_aircraft(model, u_inf, *, m_wake: int, dt=None, trim_solution=None,
+                               numerical_damping=0.0, n_subiterations: int = 1,
+                               check_equilibrium: bool = True) -> AircraftLinearization:
+    """Trim a free-flying ``model`` at ``u_inf`` (m/s) and linearize its coupled step there.
+
+    - ``m_wake`` (static): frozen wake rows (wake length ``m_wake u_inf dt``; the last row is
+      closed far downstream where :class:`~jaxsharp.coupled.CoupledSettings` does so).
+    - ``dt`` (s): default one chordwise panel of the first surface per step, ``c / (M U)``.
+    - ``trim_solution``: reuse a :class:`~jaxsharp.coupled.TrimSolution` (default: trim now;
+      failure raises).
+    - ``numerical_damping``: Newmark alpha of the structure and rigid body (0: average
+      acceleration, which leaves the unresolved structural modes near the Nyquist frequency on
+      the unit circle); ``n_subiterations``: > 0 (default) the strongly coupled step (loads on
+      the structure at t + dt, the converged monolithic scheme), 0 weak coupling (loads on the
+      Newmark predictor). On the HALE the weakly coupled step has spurious unstable eigenvalues
+      near the Nyquist frequency (up to Re s = +57 1/s for the 1e3-stiff aircraft, +21 1/s for
+      the flexible one, 16 wing panels, M = 4) that strong coupling removes or weakens.
+
+    - ``check_equilibrium`` (static): also take one nonlinear step from the operating point
+      (``equilibrium_residual``; NaN when off), which compiles the nonlinear coupled step too.
+
+    Frozen wake (:class:`~jaxsharp.uvlm.FrozenWake`). One compiled program per mesh, ``m_wake``
+    and coupling; ``u_inf``, ``dt``, ``numerical_damping`` and the model's arrays are traced.
+    """
+    from ..beam import Newmark
+    from ..coupled import CoupledSettings, trim
+    from ..uvlm import FrozenWake
+
+    if not model.free_flying:
+        raise ValueError(f"linearize_trimmed_aircraft: model '{model.name}' is clamped; use "
+                         "linearize_clamped_wing (or linearize_coupled) for wings.")
+    u_inf = jnp.asarray(u_inf, jnp.float64)
+    dt = _panel_chord(model) / u_inf if dt is None else jnp.asarray(dt, jnp.float64)
+    if trim_solution is None:
+        trim_solution = trim(model, u_inf)
+    newmark = Newmark(numerical_damping, free_flying=True, reference_node=model.reference_node)
+    settings = CoupledSettings(newmark, wake=FrozenWake(), m_wake=int(m_wake),
+                               n_subiterations=n_subiterations)
+    ss, state, res, scales = _linearize_at_trim(model, trim_solution, u_inf, dt, settings,
+                                                bool(check_equilibrium))
+    return AircraftLinearization(ss, trim_solution, state, u_inf, dt, res, scales)
+
+
+def aircraft_stability(lin: AircraftLinearization, *, n_modes: int | None = None,
+                       target: complex = 0.0, groups: FlightModeGroups | None = None,
+                       resolved_rad_s: float | None = None) -> Eigen:
+    """Eigenvalues of a trimmed aircraft's linear model (least stable first) with flight-mode
+    labels from the kinetic-energy content of the eigenvectors.
+
+    ``n_modes=None``: all finite eigenvalues (dense QZ after exact elimination of the constraint
+    rows; two thousand states take about a minute); ``n_modes=k``: the k nearest ``target``
+    (1/s) by shift-invert Arnoldi. Labels: :func:`flight_mode_labels` with ``lin.mode_scales``
+    on the eigenvalues with ``|Im s| <= resolved_rad_s`` (default half the Nyquist frequency
+    ``pi / (2 dt)``): ``'aeroelastic'`` where deformation rates carry more than half of the
+    kinetic energy of the eigenvector, ``'neutral'`` for the heading mode (``s = 0``); faster
+    ones are ``'unresolved'`` (structural modes the time step does not resolve, whose discrete
+    eigenvalues are numerical).
+    """
+    scales = np.asarray(lin.mode_scales)
+    dt = float(lin.dt)
+    limit = 0.5 * np.pi / dt if resolved_rad_s is None else float(resolved_rad_s)
+
+    def labeler(e):
+        s = np.asarray(e.s)
+        ok = np.nonzero(np.abs(s.imag) <= limit)[0]
+        sub = Eigen(e.z[ok], e.s[ok], e.vectors[:, ok], e.dt, e.names)
+        labels = np.array(["unresolved"] * len(s), dtype=object)
+        labels[ok] = flight_mode_labels(sub, groups, scales=scales)
+        return tuple(str(x) for x in labels)
+
+    return eigen(lin.system, n_modes=n_modes, target=target, labeler=labeler)
