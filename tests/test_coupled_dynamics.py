@@ -101,3 +101,43 @@ def test_bad_settings_are_clear_errors():
         CoupledSettings(n_subiterations=-1)
     with pytest.raises(ValueError, match="m_wake"):
         CoupledSettings(m_wake=0)
+
+
+def _gust_peak(n_elements, m_chord, wake_chords, panel_fraction, u=20.0, duration=1.0):
+    """Peak tip deflection (m) of the Patil wing in a 1 m/s, 8 m 1-cos gust at ``u``: M
+    chordwise panels, ``U dt = c / (M * panel_fraction)``, a closed wake of ``wake_chords``."""
+    from jaxsharp.gust import OneMinusCosine
+
+    model = patil_wing(n_elements=n_elements, m_chordwise=m_chord)
+    dt = 1.0 / (m_chord * panel_fraction) / u
+    settings = CoupledSettings(free_flying=False,
+                               m_wake=int(round(wake_chords * m_chord * panel_fraction)))
+    u_inf = freestream_a(u, 0.0)
+    field = OneMinusCosine(1.0, 8.0, front_g=(-0.5, 0.0, 0.0), convection_speed=u)
+    n = int(round(duration / dt))
+
+    @eqx.filter_jit
+    def run(model):
+        s0 = coupled_initial_state(model, dt, settings, u_inf_a=u_inf, field=field)
+        return coupled_simulate(model, s0, dt, n, settings, u_inf_a=u_inf, field=field,
+                                throw=False).outputs
+
+    out = run(model)
+    assert np.all(np.asarray(out.newton_result) == 0)
+    return float(np.max(np.asarray(out.tip_deflection)))
+
+
+@pytest.mark.slow
+def test_gust_response_converges_with_wake_length_and_time_step():
+    # Patil wing (8 elements, M = 8) at 20 m/s in a 1-cos gust: the peak tip deflection
+    # converges as the closed wake lengthens (6 -> 12 -> 24 chords: the change at least halves
+    # and ends below 0.5 %) and as the time step halves (U dt = c/8 -> c/16, wake panels half
+    # the bound panels: change below 3 %, the scheme being first order in the wake discretisation
+    # of the shed vorticity). ~8 min.
+    p6, p12, p24 = (_gust_peak(8, 8, w, 1) for w in (6, 12, 24))
+    p12_fine = _gust_peak(8, 8, 12, 2)
+    print(f"peak tip deflection: wake 6/12/24 chords {p6:.5f} {p12:.5f} {p24:.5f} m; "
+          f"dt halved {p12_fine:.5f} m")
+    assert abs(p24 - p12) < 0.5 * abs(p12 - p6) + 1e-9
+    assert abs(p24 - p12) / p24 < 5e-3
+    assert abs(p12_fine - p12) / p12_fine < 3e-2
