@@ -16,7 +16,6 @@ depend on the mesh.
 """
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest

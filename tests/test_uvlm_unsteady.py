@@ -242,6 +242,35 @@ def test_impulsive_start_converges_to_steady_state():
     np.testing.assert_allclose(again.wake_vertices_a[0], steady.wake_vertices_a[0], atol=1e-12)
 
 
+def test_closed_far_wake_matches_the_steady_horseshoe():
+    """A wing and a tail one short wake length behind it (the aircraft case): on a closed wake
+    (``far_wake_length``) the steady state of the 6-row buffer is the steady horseshoe solution
+    (loads to 1e-8 relative) and a fixed point of the step with ``far_wake=True`` (prescribed
+    and free wake); the truncated 6-row wake, whose starting vortex passes under the tail,
+    changes the tail's lift by several per cent."""
+    wing = uvlm.build_surface(jnp.array([0.0, -4.0, 0.0]), 1.0, 8.0, 3, 8)
+    tail = uvlm.build_surface(jnp.array([6.0, -1.0, 0.3]), 1.0, 2.0, 3, 4)
+    lat = (wing, tail)
+    flow = uvlm.FlowConditions(jnp.array([10.0, 0.0, 0.5]))
+    dt, m_wake = 0.1 / 3.0 * 2.0, 6  # wake panels 2/3 chord: 4 chords long
+    _, _, _, ref = uvlm.steady_solve(lat, flow, 1.0, wake_length=1e4)
+    closed = uvlm.init_state(lat, flow, dt, m_wake, steady=True, far_wake_length=1e4)
+    for wake in (uvlm.PrescribedWake(), uvlm.FreeWake()):
+        nxt, loads = uvlm.uvlm_step(lat, None, flow, closed, dt, 1.0, wake=wake, far_wake=True)
+        np.testing.assert_allclose(loads.surface_force_a, ref.surface_force_a, rtol=1e-8,
+                                   atol=1e-8 * float(jnp.abs(ref.force_a).max()))
+        if isinstance(wake, uvlm.PrescribedWake):
+            np.testing.assert_allclose(nxt.wake_vertices_a[1], closed.wake_vertices_a[1],
+                                       atol=1e-9)
+    short = uvlm.init_state(lat, flow, dt, m_wake, steady=True)
+    _, loads = uvlm.uvlm_step(lat, None, flow, short, dt, 1.0)
+    tail_change = abs(float(loads.surface_force_a[1, 2] / ref.surface_force_a[1, 2]) - 1.0)
+    print(f"truncated 4-chord wake: tail lift off by {100 * tail_change:.1f} %")
+    assert tail_change > 0.02
+    with pytest.raises(ValueError, match="m_wake >= 2"):
+        uvlm.init_state(lat, flow, dt, 1, far_wake_length=1e4)
+
+
 @pytest.mark.parametrize("order", [1, 2])
 def test_free_wake_rollup_symmetric(order):
     """Lone AR-4 wing, free wake (Euler and Adams-Bashforth 2), core 0.05 chord: the wake stays
