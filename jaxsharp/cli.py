@@ -187,13 +187,16 @@ def cmd_trim(args) -> int:
 def simulate_result(name: str, *, u_inf: float = 25.0, alpha_deg: float = 1.0,
                     duration: float = 2.0, m_chordwise: int = 8, n_elements: int = 8,
                     gust_amplitude: float = 0.0, gust_length: float = 10.0,
-                    twist_rate: float = 0.0, out: str | None = None,
-                    plot: str | None = None, chunk: int = 40) -> dict:
+                    twist_rate: float = 0.0, elevator_doublet_deg: float = 0.0,
+                    out: str | None = None, plot: str | None = None,
+                    chunk: int = 40) -> dict:
     """Nonlinear coupled time march of a clamped built-in wing (UVLM + Newmark beam, weak
     coupling, prescribed wake of 12 chords, U dt = c / m_chordwise) from its undeformed shape
     with the steady wake: an optional vertical 1-cos gust (amplitude m/s, length m, front at
     the leading edge at t = 0) and an optional tip twist-rate perturbation (rad/s). The march
-    runs in chunks of ``chunk`` steps of one compiled program (progress on stderr)."""
+    runs in chunks of ``chunk`` steps of one compiled program (progress on stderr). A
+    free-flying case goes to :func:`simulate_aircraft_result` (``n_elements`` = wing
+    elements)."""
     import equinox as eqx
     import jax.numpy as jnp
 
@@ -206,12 +209,13 @@ def simulate_result(name: str, *, u_inf: float = 25.0, alpha_deg: float = 1.0,
     from .gust import OneMinusCosine
 
     model = _case(name)
-    if model.free_flying:
-        raise SystemExit(f"jaxsharp: simulate supports clamped wings for now; '{name}' is a "
-                         "free-flying aircraft (its time march is available from Python: "
-                         "jaxsharp.coupled.coupled_simulate after trim).")
     if u_inf <= 0 or duration <= 0:
         raise SystemExit("jaxsharp: --u-inf and --time must be > 0.")
+    if model.free_flying:
+        return simulate_aircraft_result(
+            name, u_inf=u_inf, duration=duration, m_chordwise=m_chordwise,
+            n_wing=n_elements, gust_amplitude=gust_amplitude, gust_length=gust_length,
+            elevator_doublet_deg=elevator_doublet_deg, out=out, plot=plot, chunk=chunk)
     model = _case(name, n_elements=n_elements, m_chordwise=m_chordwise)
     chord = float(np.max(np.ptp(np.asarray(model.surfaces[0].offsets_a)[..., 0], axis=0)))
     dt = chord / m_chordwise / u_inf
@@ -234,18 +238,7 @@ def simulate_result(name: str, *, u_inf: float = 25.0, alpha_deg: float = 1.0,
     march = eqx.filter_jit(lambda m, s: coupled_simulate(m, s, dt, chunk, settings,
                                                          u_inf_a=u_inf_a, field=field,
                                                          throw=False))
-    outs, t0 = [], time.perf_counter()
-    for k in range(n_chunks):
-        sol = march(model, state)
-        state = sol.final
-        outs.append(jax_to_numpy(sol.outputs))
-        failed = int(np.max(outs[-1]["newton_result"]))
-        _log(f"  [{'#' * (20 * (k + 1) // n_chunks):<20}] {k + 1}/{n_chunks} chunks, "
-             f"t = {float(outs[-1]['time'][-1]):.3f} s, {time.perf_counter() - t0:.1f} s")
-        if failed:
-            raise SystemExit(f"jaxsharp: the march failed at t <= {outs[-1]['time'][-1]:.3f} "
-                             "s (beam Newton or non-finite loads); reduce --time or the input.")
-    hist = {key: np.concatenate([o[key] for o in outs]) for key in outs[0]}
+    hist = _march_in_chunks(march, model, state, n_chunks, chunk)
     result = {"case": name, "u_inf_m_s": u_inf, "alpha_deg": alpha_deg, "dt_s": dt,
               "n_steps": int(len(hist["time"])),
               "tip_deflection_m": {"final": float(hist["tip_deflection"][-1]),
@@ -278,6 +271,127 @@ def simulate_result(name: str, *, u_inf: float = 25.0, alpha_deg: float = 1.0,
     return result
 
 
+def _march_in_chunks(march, model, state, n_chunks, chunk, inputs=None):
+    """Run ``march(model, state[, inputs_k])`` ``n_chunks`` times (one compiled program),
+    with a progress bar on stderr; stop with a clear message when a step fails."""
+    outs, t0 = [], time.perf_counter()
+    for k in range(n_chunks):
+        sol = (march(model, state) if inputs is None
+               else march(model, state, inputs[k * chunk:(k + 1) * chunk]))
+        state = sol.final
+        outs.append(jax_to_numpy(sol.outputs))
+        failed = int(np.max(outs[-1]["newton_result"]))
+        _log(f"  [{'#' * (20 * (k + 1) // n_chunks):<20}] {k + 1}/{n_chunks} chunks, "
+             f"t = {float(outs[-1]['time'][-1]):.3f} s, {time.perf_counter() - t0:.1f} s")
+        if failed:
+            raise SystemExit(f"jaxsharp: the march failed at t <= {outs[-1]['time'][-1]:.3f} "
+                             "s (beam Newton or non-finite loads); reduce --time or the input.")
+    return {key: np.concatenate([o[key] for o in outs]) for key in outs[0]}
+
+
+def simulate_aircraft_result(name: str, *, u_inf: float | None = None, duration: float = 4.0,
+                             m_chordwise: int = 4, n_wing: int = 16,
+                             gust_amplitude: float = 0.0, gust_length: float = 40.0,
+                             elevator_doublet_deg: float = 1.0, doublet_start: float = 0.5,
+                             doublet_duration: float = 1.0, n_subiterations: int = 2,
+                             out: str | None = None, plot: str | None = None,
+                             chunk: int = 40) -> dict:
+    """Nonlinear time march of a free-flying built-in aircraft from trimmed level flight at
+    ``u_inf`` (default the case's speed): trim, then the strongly coupled march (relaxed
+    sub-iterations, closed prescribed wake of 10 chords, U dt = c / m_chordwise) with an
+    elevator doublet (deg; + is trailing edge down, first half +) and/or a vertical 1-cos gust
+    (amplitude m/s, length m) standing in the air ahead of the nose at t = 0. Histories
+    (flight path, attitude, velocities, tip deflection, root moment) are in the outputs."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    from .cases import HALE_SPEED
+    from .coupled import (
+        CoupledSettings,
+        coupled_simulate,
+        doublet,
+        trim,
+        trimmed_initial_state,
+    )
+    from .gust import OneMinusCosine
+
+    u_inf = HALE_SPEED if u_inf is None else u_inf
+    sizes = {"n_wing": n_wing, "n_tail": max(2, 2 * (n_wing // 8)),
+             "n_fin": max(1, n_wing // 8), "n_fuselage": max(2, n_wing // 4),
+             "m_chordwise": m_chordwise}
+    try:
+        model = _case(name, **sizes)
+    except ValueError as err:
+        raise SystemExit(f"jaxsharp: {err}") from None
+    chord = float(np.max(np.ptp(np.asarray(model.surfaces[0].offsets_a)[..., 0], axis=0)))
+    dt = chord / m_chordwise / u_inf
+    n_steps = max(int(round(duration / dt)), 1)
+    n_chunks = -(-n_steps // chunk)
+    _log(f"simulate '{name}': trim at U = {u_inf} m/s (compiles, ~1 min)")
+    sol = trim(model, jnp.asarray(u_inf))
+    if int(sol.result) != 0:
+        raise SystemExit(f"jaxsharp: '{name}' does not trim at {u_inf} m/s (result "
+                         f"{int(sol.result)}, residual {float(sol.residual_norm):.2e}).")
+    settings = CoupledSettings(free_flying=True, m_wake=10 * m_chordwise,
+                               n_subiterations=n_subiterations)
+    field = None
+    if gust_amplitude:
+        x_nose = float(np.min(np.asarray(model.surfaces[0].offsets_a)[..., 0]))
+        field = OneMinusCosine(gust_amplitude, gust_length, front_g=(x_nose - 1.0, 0.0, 0.0),
+                               convection_speed=0.0)
+    k = model.control_names.index("elevator")
+    t_next = dt * np.arange(1, n_chunks * chunk + 1)
+    controls = jnp.broadcast_to(sol.controls, (len(t_next), model.n_controls)).at[:, k].add(
+        doublet(t_next, np.deg2rad(elevator_doublet_deg), doublet_start, doublet_duration))
+    thrust = sol.thrust * jnp.ones(model.n_thrust)
+    _log(f"  alpha {np.rad2deg(float(sol.alpha)):.3f} deg, elevator "
+         f"{np.rad2deg(float(sol.elevator)):.3f} deg; march dt = {dt:.4g} s, "
+         f"{n_chunks * chunk} steps (the first chunk compiles, ~2-4 min)")
+    state = trimmed_initial_state(model, sol, dt, settings, u_inf)
+    march = eqx.filter_jit(lambda m, s, c: coupled_simulate(m, s, dt, chunk, settings,
+                                                            controls=c, thrust=thrust,
+                                                            field=field, throw=False))
+    hist = _march_in_chunks(march, model, state, n_chunks, chunk, controls)
+    pitch = np.rad2deg(hist["euler"][:, 1])
+    result = {"case": name, "u_inf_m_s": u_inf, "dt_s": dt, "n_steps": int(len(hist["time"])),
+              "alpha_deg": float(np.rad2deg(sol.alpha)),
+              "elevator_doublet_deg": elevator_doublet_deg,
+              "gust_amplitude_m_s": gust_amplitude,
+              "pitch_deg": {"trim": float(np.rad2deg(sol.alpha)), "max": float(pitch.max()),
+                            "min": float(pitch.min()), "final": float(pitch[-1])},
+              "altitude_change_m_final": float(hist["position_g"][-1, 2]),
+              "pitch_rate_deg_s_max": float(np.rad2deg(np.abs(hist["w_a"][:, 1]).max())),
+              "tip_deflection_m": {"final": float(hist["tip_deflection"][-1]),
+                                   "max": float(hist["tip_deflection"].max()),
+                                   "min": float(hist["tip_deflection"].min())},
+              "root_bending_moment_n_m_max": float(np.abs(hist["root_moment_b"][:, 1]).max()),
+              "coupling_residual_m_max": float(hist["coupling_change"].max())}
+    if out:
+        np.savez(out, **hist)
+        result["histories_file"] = out
+    if plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
+        axes[0].plot(hist["time"], np.rad2deg(hist["controls"][:, k]))
+        axes[0].set_ylabel("elevator (deg)")
+        axes[1].plot(hist["time"], pitch)
+        axes[1].set_ylabel("pitch (deg)")
+        axes[2].plot(hist["time"], hist["position_g"][:, 2])
+        axes[2].set_ylabel("altitude change (m)")
+        axes[3].plot(hist["time"], hist["tip_deflection"])
+        axes[3].set_ylabel("tip deflection (m)")
+        axes[3].set_xlabel("time (s)")
+        fig.suptitle(f"{name}: U = {u_inf} m/s")
+        fig.savefig(plot, dpi=100)
+        plt.close(fig)
+        result["plot_file"] = plot
+    return result
+
+
 def jax_to_numpy(tree) -> dict:
     """Outputs module -> dict of numpy arrays (field name -> array)."""
     import dataclasses
@@ -286,24 +400,238 @@ def jax_to_numpy(tree) -> dict:
 
 
 def cmd_simulate(args) -> int:
-    res = simulate_result(args.case, u_inf=args.u_inf, alpha_deg=args.alpha_deg,
-                          duration=args.time, m_chordwise=args.m_chordwise,
-                          n_elements=args.n_elements, gust_amplitude=args.gust_amplitude,
-                          gust_length=args.gust_length, twist_rate=args.twist_rate,
-                          out=args.out, plot=args.plot)
+    aircraft = _case(args.case).free_flying
+
+    def pick(value, wing, plane):
+        return value if value is not None else (plane if aircraft else wing)
+
+    if aircraft:
+        if args.twist_rate or args.alpha_deg is not None:
+            raise SystemExit("jaxsharp: --twist-rate and --alpha-deg apply to clamped wings; an "
+                             "aircraft starts trimmed (use --elevator-doublet-deg or --gust-*).")
+        res = simulate_aircraft_result(
+            args.case, u_inf=args.u_inf, duration=pick(args.time, 2.0, 4.0),
+            m_chordwise=pick(args.m_chordwise, 8, 4), n_wing=pick(args.n_elements, 8, 16),
+            gust_amplitude=args.gust_amplitude, gust_length=pick(args.gust_length, 10.0, 40.0),
+            elevator_doublet_deg=pick(args.elevator_doublet_deg, 0.0, 1.0),
+            out=args.out, plot=args.plot)
+    else:
+        if args.elevator_doublet_deg:
+            raise SystemExit(f"jaxsharp: '{args.case}' has no elevator (clamped wing).")
+        res = simulate_result(args.case, u_inf=pick(args.u_inf, 25.0, None),
+                              alpha_deg=pick(args.alpha_deg, 1.0, None),
+                              duration=pick(args.time, 2.0, 4.0),
+                              m_chordwise=pick(args.m_chordwise, 8, 4),
+                              n_elements=pick(args.n_elements, 8, 16),
+                              gust_amplitude=args.gust_amplitude,
+                              gust_length=pick(args.gust_length, 10.0, 40.0),
+                              twist_rate=args.twist_rate, out=args.out, plot=args.plot)
 
     def table(r):
         d = r["tip_deflection_m"]
-        print(f"time march of '{r['case']}' at U = {r['u_inf_m_s']} m/s, alpha = "
-              f"{r['alpha_deg']} deg: {r['n_steps']} steps of {r['dt_s']:.4g} s")
+        if "pitch_deg" in r:
+            p = r["pitch_deg"]
+            print(f"time march of '{r['case']}' from trim at U = {r['u_inf_m_s']} m/s (alpha "
+                  f"{r['alpha_deg']:.3f} deg): {r['n_steps']} steps of {r['dt_s']:.4g} s, "
+                  f"elevator doublet {r['elevator_doublet_deg']} deg, gust "
+                  f"{r['gust_amplitude_m_s']} m/s")
+            print(f"  pitch trim / max / min / final    {p['trim']:.3f} / {p['max']:.3f} / "
+                  f"{p['min']:.3f} / {p['final']:.3f} deg")
+            print(f"  max |pitch rate|                  {r['pitch_rate_deg_s_max']:.3f} deg/s")
+            print(f"  altitude change (final)           {r['altitude_change_m_final']:.3f} m")
+        else:
+            print(f"time march of '{r['case']}' at U = {r['u_inf_m_s']} m/s, alpha = "
+                  f"{r['alpha_deg']} deg: {r['n_steps']} steps of {r['dt_s']:.4g} s")
         print(f"  tip deflection final / max / min  {d['final']:.4f} / {d['max']:.4f} / "
               f"{d['min']:.4f} m")
-        print(f"  tip twist (final)                 {r['tip_twist_deg_final']:.4f} deg")
+        if "tip_twist_deg_final" in r:
+            print(f"  tip twist (final)                 {r['tip_twist_deg_final']:.4f} deg")
         print(f"  max |root bending moment|         {r['root_bending_moment_n_m_max']:.2f} N m")
-        print(f"  lift (final)                      {r['lift_n_final']:.2f} N")
+        if "lift_n_final" in r:
+            print(f"  lift (final)                      {r['lift_n_final']:.2f} N")
         for key in ("histories_file", "plot_file"):
             if key in r:
                 print(f"  {key.replace('_', ' ')}: {r[key]}")
+
+    _emit(res, args.json, table)
+    return 0
+
+
+def stability_result(name: str, rigid: bool = False, *, u_inf: float | None = None,
+                     n_wing: int = 16, n_tail: int = 4, n_fin: int = 2, n_fuselage: int = 5,
+                     m_chordwise: int = 4, wake_chords: float = 15.0,
+                     n_modes: int | None = None, max_rad_s: float = 60.0,
+                     check_equilibrium: bool = True) -> dict:
+    """Open-loop stability of a built-in free-flying aircraft, trimmed in level flight: the
+    coupled UVLM + beam + rigid-body step linearized about trim (frozen wake of ``wake_chords``
+    chords, U dt = one chordwise panel), eigenvalues with flight-mode labels. A reduced mesh by
+    default (``n_wing`` etc. as in :func:`jaxsharp.cases.hale`); ``eigenvalues`` lists those
+    with ``|s| <= max_rad_s`` (1/s), least stable first."""
+    import jax.numpy as jnp
+
+    from .coupled import trim
+    from .linear import aircraft_stability, linearize_trimmed_aircraft
+
+    model = _case(name)
+    if not model.free_flying:
+        raise SystemExit(f"jaxsharp: case '{name}' is a clamped wing; stability needs a "
+                         "free-flying aircraft (e.g. hale); for wings use 'jaxsharp flutter'.")
+    mesh = {"n_wing": n_wing, "n_tail": n_tail, "n_fin": n_fin, "n_fuselage": n_fuselage,
+            "m_chordwise": m_chordwise}
+    try:
+        # --rigid: the same aircraft with all stiffness x 1e3 (as the hale-rigid case)
+        model = _case(name, **mesh, **({"stiffness_factor": 1e3} if rigid else {}))
+    except (TypeError, ValueError) as err:
+        raise SystemExit(f"jaxsharp: cannot build '{name}' with this mesh: {err}") from None
+    speed = 30.0 if u_inf is None else float(u_inf)
+    chord = float(np.max(np.ptp(np.asarray(model.surfaces[0].offsets_a)[..., 0], axis=0)))
+    m_wake = max(int(round(wake_chords * m_chordwise)), 2)
+    _log(f"stability of '{name}'{' (rigid)' if rigid else ''} at {speed} m/s: trim, then "
+         f"linearize (frozen wake of {m_wake} rows; the first call compiles, ~1-4 min)")
+    t0 = time.perf_counter()
+    sol = trim(model, jnp.asarray(speed), throw=False)
+    if not bool(sol.converged):
+        raise SystemExit(f"jaxsharp: trim of '{name}' at {speed} m/s did not converge (result "
+                         f"{int(sol.result)}, residual max-norm {float(sol.residual_norm):.3e}).")
+    _log(f"trim: alpha {np.rad2deg(float(sol.alpha)):.3f} deg, {time.perf_counter() - t0:.1f} s")
+    t0 = time.perf_counter()
+    lin = linearize_trimmed_aircraft(model, speed, m_wake=m_wake, trim_solution=sol,
+                                     dt=chord / m_chordwise / speed,
+                                     check_equilibrium=check_equilibrium)
+    n_states = int(lin.system.n_states)
+    res = [float(r) for r in np.asarray(lin.equilibrium_residual)] if check_equilibrium \
+        else None
+    _log(f"linearization: {n_states} states, {time.perf_counter() - t0:.1f} s"
+         + (f"; equilibrium residual {res[0]:.2e} (structure, rigid body), {res[1]:.2e} m^2/s "
+            "(circulation)" if res else ""))
+    t0 = time.perf_counter()
+    eig = aircraft_stability(lin, n_modes=n_modes)
+    _log(f"eigenvalues: {len(eig.s)} ({'dense' if n_modes is None else 'shift-invert'}), "
+         f"{time.perf_counter() - t0:.1f} s")
+    s = np.asarray(eig.s)
+    keep = [i for i in range(len(s)) if abs(s[i]) <= max_rad_s]
+    eigs = [{"re": float(s[i].real), "im": float(s[i].imag), "label": eig.labels[i]}
+            for i in keep]
+    modes = {}
+    for e in eigs:  # the least stable of each flight-mode label, upper half plane
+        if e["label"] not in ("aeroelastic", "neutral") and e["im"] >= 0.0:
+            modes.setdefault(e["label"], {"re": e["re"], "im": e["im"]})
+    unstable = [e for e in eigs if e["re"] > 1e-6]
+    return {"case": name, "rigid": bool(rigid), "u_inf_m_s": speed, "n_states": n_states,
+            "dt_s": float(lin.dt), "m_wake": m_wake, "mesh": mesh,
+            "alpha_deg": float(np.rad2deg(float(sol.alpha))),
+            "elevator_deg": float(np.rad2deg(float(sol.elevator))),
+            "thrust_n": float(sol.thrust), "equilibrium_residual": res,
+            "n_eigenvalues": int(len(s)), "max_rad_s": max_rad_s, "eigenvalues": eigs,
+            "flight_modes": modes, "n_unstable": len(unstable)}
+
+
+def cmd_stability(args) -> int:
+    res = stability_result(args.case, args.rigid, u_inf=args.u_inf, n_wing=args.n_wing,
+                           n_tail=args.n_tail, n_fin=args.n_fin, n_fuselage=args.n_fuselage,
+                           m_chordwise=args.m_chordwise, wake_chords=args.wake_chords,
+                           n_modes=args.n_modes, max_rad_s=args.max_rad_s,
+                           check_equilibrium=not args.no_equilibrium_check)
+
+    def table(r):
+        print(f"open-loop stability of '{r['case']}'{' (rigid)' if r['rigid'] else ''} trimmed "
+              f"at U = {r['u_inf_m_s']} m/s (alpha {r['alpha_deg']:.3f} deg): {r['n_states']} "
+              f"states, dt = {r['dt_s']:.4g} s")
+        print(f"{'re (1/s)':>12} {'im (rad/s)':>12}  label")
+        for e in r["eigenvalues"]:
+            if e["label"] != "aeroelastic" or abs(complex(e["re"], e["im"])) < 15.0:
+                print(f"{e['re']:12.5f} {e['im']:12.5f}  {e['label']}")
+        print(f"{r['n_unstable']} unstable eigenvalue(s) with |s| <= {r['max_rad_s']} 1/s")
+
+    _emit(res, args.json, table)
+    return 0
+
+
+_FLUTTER_SPEEDS = {"patil-wing": (20.0, 44.0, 4.0), "goland-wing": (100.0, 200.0, 10.0)}
+
+
+def flutter_result(name: str, *, u_min: float | None = None, u_max: float | None = None,
+                   u_step: float | None = None, n_elements: int = 8, m_chordwise: int = 8,
+                   wake_chords: float = 12.0) -> dict:
+    """Flutter and divergence of a built-in clamped wing: the coupled UVLM + beam step
+    linearized about the undeformed wing at zero incidence (frozen wake of ``wake_chords``
+    chords, U dt = one chordwise panel) for each speed of the sweep, eigenvalues tracked over
+    speed, first crossings of Re s = 0 (``jaxsharp.linear.find_crossings``). Eigenvalues with
+    ``|Im s|`` above half the Nyquist frequency ``pi / (2 dt)`` are left out before tracking:
+    the time step does not resolve them (structural modes near the Nyquist frequency, neutral
+    or spuriously unstable). Coarse by default; refine with ``n_elements``, ``m_chordwise``,
+    ``u_step``."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    from .beam import reference_state
+    from .coupled import CoupledSettings
+    from .linear import EigenSweep, eigen, find_crossings, linearize_clamped_wing
+    from .linear._flutter import _track
+    from .uvlm import FrozenWake
+
+    model = _case(name)
+    if model.free_flying:
+        raise SystemExit(f"jaxsharp: case '{name}' is a free-flying aircraft; flutter sweeps "
+                         "clamped wings (e.g. patil-wing); for aircraft use 'jaxsharp "
+                         "stability'.")
+    lo, hi, step = _FLUTTER_SPEEDS.get(name, (10.0, 60.0, 5.0))
+    lo, hi, step = (lo if u_min is None else u_min), (hi if u_max is None else u_max), \
+        (step if u_step is None else u_step)
+    if not 0 < lo < hi or step <= 0:
+        raise SystemExit("jaxsharp: need 0 < --u-min < --u-max and --u-step > 0.")
+    speeds = np.arange(lo, hi + 0.5 * step, step)
+    model = _case(name, n_elements=n_elements, m_chordwise=m_chordwise)
+    settings = CoupledSettings(free_flying=False, m_wake=max(int(round(wake_chords
+                                                                      * m_chordwise)), 2),
+                               wake=FrozenWake())
+    q0 = reference_state(model.beam)
+    lin = eqx.filter_jit(lambda m, u: linearize_clamped_wing(m, u, settings, q=q0))
+    _log(f"flutter of '{name}': {len(speeds)} speeds {lo:g}..{hi:g} m/s, {n_elements} "
+         f"elements, M = {m_chordwise}, wake {settings.m_wake} rows (the first speed compiles, "
+         "~1-2 min)")
+    t0 = time.perf_counter()
+    rows = []
+    for i, u in enumerate(speeds):
+        ss = lin(model, jnp.asarray(u))
+        z = np.asarray(eigen(ss).s)
+        rows.append(z[np.abs(z.imag) <= 0.5 * np.pi / float(ss.dt)])
+        _log(f"  {i + 1}/{len(speeds)}: U = {u:g} m/s, {ss.n_states} states, "
+             f"{time.perf_counter() - t0:.1f} s")
+    width = max(len(r) for r in rows)
+    s = np.full((len(rows), width), np.nan + 0j)
+    for i, r in enumerate(rows):  # branches tracked from speed to speed
+        r = np.concatenate([r, np.full(width - len(r), np.nan + 0j)])
+        s[i] = r if i == 0 else _track(s[i - 1], r)
+    res = find_crossings(EigenSweep(jnp.asarray(speeds), jnp.asarray(s)))
+
+    def opt(x):
+        x = float(x)
+        return x if np.isfinite(x) else None
+
+    return {"case": name, "n_elements": n_elements, "m_chordwise": m_chordwise,
+            "m_wake": settings.m_wake, "speeds_m_s": [float(v) for v in speeds],
+            "flutter_speed_m_s": opt(res.flutter_speed_m_s),
+            "flutter_frequency_rad_s": opt(res.flutter_frequency_rad_s),
+            "divergence_speed_m_s": opt(res.divergence_speed_m_s),
+            "max_real_part_1_s": [float(np.nanmax(r.real)) for r in s],
+            "wall_time_s": time.perf_counter() - t0}
+
+
+def cmd_flutter(args) -> int:
+    res = flutter_result(args.case, u_min=args.u_min, u_max=args.u_max, u_step=args.u_step,
+                         n_elements=args.n_elements, m_chordwise=args.m_chordwise,
+                         wake_chords=args.wake_chords)
+
+    def table(r):
+        def fmt(x, unit):
+            return "none in the sweep" if x is None else f"{x:.3f} {unit}"
+
+        print(f"flutter of '{r['case']}' ({r['n_elements']} elements, M = {r['m_chordwise']}, "
+              f"speeds {r['speeds_m_s'][0]:g}..{r['speeds_m_s'][-1]:g} m/s)")
+        print(f"  flutter speed      {fmt(r['flutter_speed_m_s'], 'm/s')}")
+        print(f"  flutter frequency  {fmt(r['flutter_frequency_rad_s'], 'rad/s')}")
+        print(f"  divergence speed   {fmt(r['divergence_speed_m_s'], 'm/s')}")
 
     _emit(res, args.json, table)
     return 0
@@ -334,10 +662,10 @@ def demo_result() -> dict:
     out["patil_aero"] = aero_result("patil-wing", 2.0, 25.0)
     _log("[4/5] HALE test aircraft: trimmed level flight at 30 m/s, 20 km")
     out["hale_trim"] = trim_result("hale")
-    _log("[5/5] Patil wing: nonlinear gust response (UVLM + beam time march, 1-cos gust)")
-    out["patil_gust"] = simulate_result("patil-wing", u_inf=20.0, alpha_deg=0.0, duration=0.5,
-                                        m_chordwise=4, n_elements=4, gust_amplitude=1.0,
-                                        gust_length=4.0)
+    _log("[5/5] HALE aircraft: nonlinear flight through a 1-cos gust from trim (coarse mesh)")
+    out["hale_gust"] = simulate_aircraft_result(
+        "hale", duration=3.0, m_chordwise=2, n_wing=8, gust_amplitude=0.01 * 30.0,
+        gust_length=48.0, elevator_doublet_deg=0.0, chunk=60)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
 
@@ -365,10 +693,13 @@ def cmd_demo(args) -> int:
               f" elevator = {t['elevator_deg']:.3f} deg, thrust = {t['thrust_n']:.3f} N per "
               f"propeller, tip deflection = {t.get('tip_deflection_m', float('nan')):.3f} m, "
               f"root bending = {t.get('root_element_bending_moment_n_m', float('nan')):.1f} N m")
-        g = r["patil_gust"]
-        print(f"\nPatil wing in a 1 m/s, 4 m 1-cos gust at 20 m/s ({g['n_steps']} coupled steps):"
-              f" peak tip deflection {g['tip_deflection_m']['max']:.4f} m, peak root bending "
-              f"{g['root_bending_moment_n_m_max']:.2f} N m")
+        g = r["hale_gust"]
+        d, p = g["tip_deflection_m"], g["pitch_deg"]
+        print(f"\nHALE through a {g['gust_amplitude_m_s']:.1f} m/s, 48 m 1-cos gust from trim "
+              f"({g['n_steps']} strongly coupled steps, coarse mesh): tip deflection "
+              f"{d['min']:.3f}-{d['max']:.3f} m, pitch {p['min']:.3f}-{p['max']:.3f} deg, "
+              f"peak root bending {g['root_bending_moment_n_m_max']:.1f} N m, altitude change "
+              f"{g['altitude_change_m_final']:+.3f} m")
         print(f"\n(wall time {r['wall_time_s']:.1f} s including compilation)")
 
     _emit(res, args.json, table)
@@ -407,17 +738,55 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--u-inf", type=float, default=None, help="flight speed (m/s), default 30")
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=cmd_trim)
-    s = sub.add_parser("simulate", help="nonlinear coupled time march of a clamped wing "
-                       "(gust or twist perturbation); histories to a file and a plot")
+    st = sub.add_parser("stability", help="open-loop eigenvalues of a trimmed aircraft with "
+                        "flight-mode labels (phugoid, short period, Dutch roll, ...)")
+    st.add_argument("case")
+    st.add_argument("--rigid", action="store_true", help="all stiffness x 1e3")
+    st.add_argument("--u-inf", type=float, default=None, help="flight speed (m/s), default 30")
+    st.add_argument("--n-wing", type=int, default=16, help="wing elements/panels (default 16)")
+    st.add_argument("--n-tail", type=int, default=4)
+    st.add_argument("--n-fin", type=int, default=2)
+    st.add_argument("--n-fuselage", type=int, default=5)
+    st.add_argument("--m-chordwise", type=int, default=4)
+    st.add_argument("--wake-chords", type=float, default=15.0, help="frozen wake length")
+    st.add_argument("--n-modes", type=int, default=None,
+                    help="shift-invert for the k eigenvalues nearest 0 (default: all, dense)")
+    st.add_argument("--max-rad-s", type=float, default=60.0,
+                    help="list eigenvalues with |s| up to this (1/s)")
+    st.add_argument("--no-equilibrium-check", action="store_true",
+                    help="skip the nonlinear step from trim (faster to compile)")
+    st.add_argument("--json", action="store_true")
+    st.set_defaults(func=cmd_stability)
+    f = sub.add_parser("flutter", help="flutter and divergence speeds of a clamped wing "
+                       "(linearized coupled step over a speed sweep)")
+    f.add_argument("case")
+    f.add_argument("--u-min", type=float, default=None, help="sweep start (m/s)")
+    f.add_argument("--u-max", type=float, default=None, help="sweep end (m/s)")
+    f.add_argument("--u-step", type=float, default=None, help="sweep step (m/s)")
+    f.add_argument("--n-elements", type=int, default=8)
+    f.add_argument("--m-chordwise", type=int, default=8,
+                   help="chordwise panels (M = 4 under-damps torsion; default 8)")
+    f.add_argument("--wake-chords", type=float, default=12.0, help="frozen wake length")
+    f.add_argument("--json", action="store_true")
+    f.set_defaults(func=cmd_flutter)
+    s = sub.add_parser("simulate", help="nonlinear coupled time march: a clamped wing (gust or "
+                       "twist kick) or a trimmed aircraft (elevator doublet, gust); histories "
+                       "to a file and a plot")
     s.add_argument("case")
-    s.add_argument("--u-inf", type=float, default=25.0, help="free stream (m/s)")
-    s.add_argument("--alpha-deg", type=float, default=1.0)
-    s.add_argument("--time", type=float, default=2.0, help="duration (s)")
-    s.add_argument("--m-chordwise", type=int, default=8)
-    s.add_argument("--n-elements", type=int, default=8)
+    s.add_argument("--u-inf", type=float, default=None,
+                   help="speed (m/s); default 25 for wings, the case's trim speed for aircraft")
+    s.add_argument("--alpha-deg", type=float, default=None, help="wing incidence (default 1)")
+    s.add_argument("--time", type=float, default=None, help="duration (s), default 2 / 4")
+    s.add_argument("--m-chordwise", type=int, default=None, help="default 8 / 4")
+    s.add_argument("--n-elements", type=int, default=None,
+                   help="(wing) elements, default 8 / 16")
     s.add_argument("--gust-amplitude", type=float, default=0.0, help="1-cos gust (m/s)")
-    s.add_argument("--gust-length", type=float, default=10.0, help="gust length (m)")
+    s.add_argument("--gust-length", type=float, default=None,
+                   help="gust length (m), default 10 / 40")
     s.add_argument("--twist-rate", type=float, default=0.0, help="tip twist-rate kick (rad/s)")
+    s.add_argument("--elevator-doublet-deg", type=float, default=None,
+                   help="aircraft: elevator doublet amplitude (deg, from t = 0.5 s, 1 s long; "
+                        "default 1)")
     s.add_argument("--out", default=None, help="histories (.npz)")
     s.add_argument("--plot", default=None, help="figure (.png)")
     s.add_argument("--json", action="store_true")

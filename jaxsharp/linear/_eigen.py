@@ -300,12 +300,13 @@ def flight_mode_labels(eig: Eigen, groups: FlightModeGroups | None = None, *,
     - flexible content (states not in ``groups``) above ``1 - rigid_threshold``:
       ``'aeroelastic'``;
     - rigid, ``|s| < neutral_s``: ``'neutral'``;
-    - rigid longitudinal, oscillatory: ``'phugoid'`` (the lowest-frequency one when there are
-      several; for a lone one, when speed content exceeds the rest of the longitudinal content)
-      else ``'short period'`` (of several others, the lowest-frequency one whose heave and pitch
-      content exceeds its speed content; the rest ``'longitudinal'``); real:
-      ``'longitudinal real'``;
-    - rigid lateral, oscillatory: ``'dutch roll'``; real: the fastest real lateral mode
+    - rigid longitudinal, oscillatory: ``'phugoid'`` (when there are several, the
+      lowest-frequency one whose speed content exceeds the rest of its longitudinal content, or
+      the lowest-frequency one; a lone one when its speed content dominates) else
+      ``'short period'`` (of several others, the one of smallest ``|s|`` dominated by heave and
+      pitch; the rest ``'longitudinal'``); real: ``'longitudinal real'``;
+    - rigid lateral, oscillatory: ``'dutch roll'`` (of several, the lowest-frequency one; the
+      rest ``'lateral'``); real: the fastest real lateral mode
       ``'roll'``, the slowest ``'spiral'`` (a lone one: ``'roll'`` when roll rate dominates its
       lateral content).
 
@@ -323,7 +324,7 @@ def flight_mode_labels(eig: Eigen, groups: FlightModeGroups | None = None, *,
         w = np.where(empty[None, :], w, ws)
     w = w / np.maximum(w.sum(axis=0, keepdims=True), 1e-300)
     labels = [""] * len(s)
-    long_osc, lat_real = [], []
+    long_osc, lat_real, lat_osc = [], [], []
     for j in range(len(s)):
         f_long = _fraction(w[:, j], names, groups.longitudinal)
         f_lat = _fraction(w[:, j], names, groups.lateral)
@@ -341,6 +342,7 @@ def flight_mode_labels(eig: Eigen, groups: FlightModeGroups | None = None, *,
                 labels[j] = "longitudinal real"
         else:
             if osc:
+                lat_osc.append((abs(s[j].imag), j))
                 labels[j] = "dutch roll"
             else:
                 f_roll = _fraction(w[:, j], names, groups.roll_rate)
@@ -349,18 +351,26 @@ def flight_mode_labels(eig: Eigen, groups: FlightModeGroups | None = None, *,
     # conjugate pairs share a frequency: group them before ranking
     freqs = sorted({round(f, 9) for f, _, _ in long_osc})
     if len(freqs) >= 2:
-        # phugoid: the slowest; short period: the slowest of the others not dominated by speed
-        # (heave and pitch); any further longitudinal oscillation: 'longitudinal'
-        heave = [round(f, 9) for f, _, speedy in long_osc if not speedy and
-                 round(f, 9) != freqs[0]]
-        f_sp = min(heave) if heave else freqs[1]
+        # phugoid: the slowest dominated by speed (else the slowest); short period: of the
+        # others dominated by heave and pitch the one of smallest |s| (else the slowest of the
+        # others); any further longitudinal oscillation: 'longitudinal'
+        speedy = [round(f, 9) for f, _, sp in long_osc if sp]
+        f_ph = min(speedy) if speedy else freqs[0]
+        heave = [(abs(s[j]), round(f, 9)) for f, j, sp in long_osc
+                 if not sp and round(f, 9) != f_ph]
+        f_sp = min(heave)[1] if heave else min(f for f in freqs if f != f_ph)
         for f, j, _ in long_osc:
             f = round(f, 9)
-            labels[j] = ("phugoid" if f == freqs[0] else "short period" if f == f_sp
+            labels[j] = ("phugoid" if f == f_ph else "short period" if f == f_sp
                          else "longitudinal")
     else:
         for _, j, speedy in long_osc:
             labels[j] = "phugoid" if speedy else "short period"
+    # several lateral oscillations (e.g. flexible roll/yaw modes): the slowest is the Dutch roll
+    lat_freqs = sorted({round(f, 9) for f, _ in lat_osc})
+    for f, j in lat_osc:
+        if round(f, 9) != lat_freqs[0]:
+            labels[j] = "lateral"
     if len(lat_real) >= 2:
         fastest = max(lat_real)[1]
         slowest = min(lat_real)[1]
