@@ -1,0 +1,237 @@
+"""Linearization of the trimmed free-flying aircraft (jaxsharp.linear._coupled in free flight,
+jaxsharp.linear._aircraft) and its stability; the ``stability`` and ``flutter`` subcommands.
+
+A small HALE (8 wing elements, 2 tail, 1 fin, 2 fuselage, one chordwise panel, 12 frozen wake
+rows; U dt = c) keeps the default run affordable: one compiled trim and one compiled
+linearization serve every test here (the rigid aircraft is ``stiffness_factor=1e3``, the same
+program), the CLI test included. The vortex core is 1e-2 m in the finite-difference test: with
+the frozen wake the trailing-edge ring segments start exactly on the wake's first row, and
+within the default 1e-4 m core the induced velocity of a vortex a distance eps away grows like
+eps / rc^2, which central differences with steps of 1e-6..1e-8 resolve but the exact derivative
+at eps = 0 (zero by the on-axis guard of the Biot-Savart kernel) does not see: measured
+discrepancies up to 13 % in single columns with rc = 1e-4, 1e-8 relative with rc = 1e-2.
+
+Measured on this mesh (406 states, strong coupling, U = 30 m/s): short period -5.26 +- 2.02i
+(1e3-stiff) and -2.03 +- 1.49i (flexible), rigid Dutch roll -0.52 +- 1.44i (seed: rigid
+-4.53 +- 1.67i and -0.41 +- 1.3i, flexible short period -2.18 +- 1.57i). On the reduced mesh of
+the stability study (16 wing panels, tail 4, fin 2, fuselage 5, M = 4, 60 wake rows, 2000
+states): rigid phugoid -0.0128 +- 0.270i, Dutch roll -0.498 +- 1.385i, spiral +0.031 (unstable);
+flexible phugoid -0.0101 +- 0.289i, short period -2.01 +- 1.78i, Dutch roll -0.414 +- 1.270i,
+spiral -0.051, and one unstable pair +0.30 +- 27.4i (yaw with antisymmetric in-plane wing
+bending).
+"""
+
+import json
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxsharp.linear as jl
+from jaxsharp.cases import HALE_SPEED, hale
+from jaxsharp.cli import main
+from jaxsharp.coupled import trim
+from jaxsharp.linear._coupled import coupled_residual, coupled_state_vector
+
+MESH = {"n_wing": 8, "n_tail": 2, "n_fin": 1, "n_fuselage": 2, "m_chordwise": 1}
+M_WAKE = 12
+N_NODES = 14  # 9 wing + 2 fuselage + 2 tail + 1 fin; the reference node (root) is not a state
+
+
+def _aircraft(factor, core_radius=1e-4, check_equilibrium=False):
+    model = hale(**MESH, stiffness_factor=factor, core_radius=core_radius)
+    sol = trim(model, jnp.asarray(HALE_SPEED))
+    return model, jl.linearize_trimmed_aircraft(model, HALE_SPEED, m_wake=M_WAKE,
+                                                trim_solution=sol,
+                                                check_equilibrium=check_equilibrium)
+
+
+@pytest.fixture(scope="module")
+def flexible():
+    return _aircraft(1.0)
+
+
+@pytest.fixture(scope="module")
+def rigid():
+    return _aircraft(1e3)
+
+
+def test_state_names_and_size(flexible):
+    model, lin = flexible
+    ss = lin.system
+    names = ss.states.names
+    n_rings = 8 + 2 + 1
+    assert ss.n_states == (18 * (N_NODES - 1) + 5 * 3 + 3 + 2 * n_rings + M_WAKE * n_rings)
+    for n in ("v_a[0]", "w_a[1]", "v_a_dot[2]", "w_a_dot[0]", "euler[0]", "euler[1]",
+              "euler[2]", "q[1,2]", "controls[1]", "gamma_wake.tail[11,1]"):
+        assert n in names
+    assert "q[0,0]" not in names and not any(n.startswith("quat_ga") for n in names)
+    assert ss.outputs.names == ("euler[0]", "euler[1]", "euler[2]", "root_bending_moment",
+                                "tip_deflection", "tip_twist", "v_a[0]", "v_a[1]", "v_a[2]",
+                                "w_a[0]", "w_a[1]", "w_a[2]")
+    assert ss.inputs.names == ("controls[aileron]", "controls[elevator]", "controls[rudder]",
+                               "thrust[0]", "thrust[1]")
+    # the operating point: pitched by the trimmed AoA, flying forward
+    x = ss.states.unravel(ss.x_op)
+    np.testing.assert_allclose(x["euler"], [0.0, float(lin.trim.alpha), 0.0], atol=1e-12)
+    assert float(x["v_a"][0]) == pytest.approx(-HALE_SPEED * np.cos(float(lin.trim.alpha)))
+    # outputs pick the states: pitch rate is w_a[1]
+    c = np.asarray(ss.C)
+    assert c[ss.outputs.index("w_a[1]"), ss.states.index("w_a[1]")] == 1.0
+
+
+@pytest.mark.slow  # compiles the nonlinear coupled step with the linearization (~3 min)
+def test_trimmed_state_is_an_equilibrium():
+    # one nonlinear (strongly coupled) step from the trimmed flexible aircraft (closed far
+    # wake, as trim's horseshoe wake) changes it by the Newton tolerance only: measured 1.8e-3
+    # (largest entry: accelerations, m/s^2) and 2.4e-7 m^2/s (circulation)
+    _, lin = _aircraft(1.0, check_equilibrium=True)
+    beam, aero = (float(r) for r in lin.equilibrium_residual)
+    print("equilibrium residual", beam, aero)
+    assert beam < 1e-2 and aero < 1e-5
+
+
+def test_jacobians_against_finite_differences():
+    # E = dR/dx+, A = -dR/dx, B = -dR/du against central differences of the residual along
+    # random directions per state group (scaled to the group's size); see the module docstring
+    # for the core radius
+    model, lin = _aircraft(1.0, core_radius=1e-2)
+    ss = lin.system
+    xs, us = ss.states, ss.inputs
+    x0 = coupled_state_vector(model, lin.state)
+    res = coupled_residual(model, lin.state, lin.dt, _settings(), jnp.zeros(3))
+    rl = jl.make_layout(x0, "r")
+    rf = jax.jit(lambda xn, x, u: rl.ravel(res(xs.unravel(xn), xs.unravel(x), us.unravel(u))))
+    xf, uf = ss.x_op, ss.u_op
+    rng = np.random.default_rng(1)
+    groups = {}
+    for i, n in enumerate(xs.names):
+        groups.setdefault(n.split("[")[0].split(".")[0], []).append(i)
+    h = 1e-6
+    for g, idx in groups.items():
+        d = np.zeros(xs.size)
+        d[idx] = rng.standard_normal(len(idx))
+        for mat, which in ((ss.E, 0), (-ss.A, 1)):
+            args_p, args_m = [xf, xf, uf], [xf, xf, uf]
+            args_p[which] = xf + h * d
+            args_m[which] = xf - h * d
+            fd = np.asarray(rf(*args_p) - rf(*args_m)) / (2 * h)
+            an = np.asarray(mat) @ d
+            floor = 1e-9 * max(np.abs(an).max(), np.abs(fd).max(), 1e-12)
+            for rows_g, rows in groups.items():  # each residual group on its own scale
+                scale = max(np.abs(an[rows]).max(), np.abs(fd[rows]).max(), floor)
+                # measured up to 1.2e-6 (circulation columns): round-off of the differences
+                assert np.abs(fd[rows] - an[rows]).max() < 1e-5 * scale, (g, rows_g, which)
+    for _ in range(3):
+        d = rng.standard_normal(us.size)
+        fd = np.asarray(rf(xf, xf, uf + h * d) - rf(xf, xf, uf - h * d)) / (2 * h)
+        an = -np.asarray(ss.B) @ d
+        assert np.abs(fd - an).max() < 1e-5 * np.abs(an).max()
+
+
+def _settings():
+    from jaxsharp.beam import Newmark
+    from jaxsharp.coupled import CoupledSettings
+    from jaxsharp.uvlm import FrozenWake
+
+    # the linearized step is the strongly coupled one (linearize_trimmed_aircraft's default)
+    return CoupledSettings(Newmark(free_flying=True, reference_node=0), wake=FrozenWake(),
+                           m_wake=M_WAKE, n_subiterations=1)
+
+
+@pytest.mark.slow  # compiles the nonlinear coupled step (~1-2 min)
+def test_residual_vanishes_on_the_nonlinear_step(flexible):
+    # R(step(x), x, u) = 0 from a perturbed state (pitch rate, roll angle, heave): the residual
+    # linearized is the nonlinear march's, Euler angles and free-flight rows included
+    from jaxsharp.coupled import coupled_step
+
+    model, lin = flexible
+    st = lin.state
+    beam = eqx.tree_at(lambda b: (b.w_a, b.v_a), st.beam,
+                       (st.beam.w_a + jnp.array([0.01, 0.02, -0.01]),
+                        st.beam.v_a + jnp.array([0.0, 0.1, 0.2])))
+    s0 = eqx.tree_at(lambda s: s.beam, st, beam)
+    thrust = lin.trim.thrust * jnp.ones(model.n_thrust)
+    s1, out = eqx.filter_jit(coupled_step)(model, s0, st.controls, thrust, lin.dt, _settings(),
+                                           u_inf_a=jnp.zeros(3))
+    assert int(out.newton_result) == 0
+    res = coupled_residual(model, st, lin.dt, _settings(), jnp.zeros(3))
+    r = res(coupled_state_vector(model, s1), coupled_state_vector(model, s0),
+            {"controls": st.controls, "thrust": thrust})
+    leaves = jax.tree_util.tree_leaves(r)
+    assert max(float(jnp.max(jnp.abs(x))) for x in leaves if x.size) < 1e-6
+
+
+def _flight_modes(lin):
+    eig = jl.aircraft_stability(lin)
+    s = np.asarray(eig.s)
+    return eig, s
+
+
+def test_rigid_aircraft_flight_modes(rigid):
+    # a labelled, stable phugoid, short period and Dutch roll (conjugate pairs), the heading
+    # mode neutral; the flight-dynamics range |s| < 30 1/s has no unstable oscillation (the
+    # spiral is a real root: see the report in the module docstring)
+    _, lin = rigid
+    eig, s = _flight_modes(lin)
+    labels = np.array(eig.labels)
+    print(eig.table(40))
+    for lab in ("phugoid", "short period", "dutch roll"):
+        assert np.sum(labels == lab) == 2, lab
+        assert np.all(s[labels == lab].real < 0.0), lab
+    sp = s[labels == "short period"][0]
+    ph = s[labels == "phugoid"][0]
+    assert abs(ph.imag) < abs(sp.imag) and ph.real > sp.real  # slow, lightly damped phugoid
+    assert np.sum(labels == "neutral") >= 1  # heading
+    slow = (np.abs(s) < 30.0) & (np.abs(s.imag) > 1e-9)
+    assert s[slow].real.max() < 1e-6
+
+
+def test_flexibility_reduces_short_period_damping(flexible, rigid):
+    # seed: flexibility roughly halves the real part of the short period (-4.53 -> -2.18)
+    s_mode = {}
+    for key, (_, lin) in (("flexible", flexible), ("rigid", rigid)):
+        eig, s = _flight_modes(lin)
+        s_mode[key] = s[np.array(eig.labels) == "short period"]
+    print(s_mode)
+    assert len(s_mode["flexible"]) == 2
+    assert s_mode["flexible"][0].real > s_mode["rigid"][0].real  # less damped when flexible
+
+
+def test_stability_cli_json(capsys, rigid):
+    argv = ["stability", "hale", "--rigid", "--json", "--wake-chords", str(M_WAKE),
+            "--no-equilibrium-check"]
+    for k, v in MESH.items():
+        argv += [f"--{k.replace('_', '-')}", str(v)]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert "linearization" in captured.err
+    assert out["n_states"] == rigid[1].system.n_states
+    assert {"re", "im", "label"} <= set(out["eigenvalues"][0])
+    assert "short period" in out["flight_modes"] and "phugoid" in out["flight_modes"]
+
+
+def test_stability_cli_rejects_wings():
+    with pytest.raises(SystemExit, match="clamped wing"):
+        main(["stability", "patil-wing"])
+    with pytest.raises(SystemExit, match="unknown case"):
+        main(["stability", "nope"])
+    with pytest.raises(SystemExit, match="free-flying"):
+        main(["flutter", "hale"])
+
+
+@pytest.mark.slow  # the default sweep: Patil wing 8 elements, M = 8, 7 speeds (~3-5 min)
+def test_flutter_cli_json(capsys):
+    # the validated linear model of tests/test_linear_coupled.py (flutter 27.9 m/s at
+    # 25.2 rad/s, divergence 39.9 m/s; references 32.21 m/s, 22.61 rad/s, 37.29 m/s), swept
+    # 20..44 m/s every 4 m/s
+    assert main(["flutter", "patil-wing", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {"flutter_speed_m_s", "flutter_frequency_rad_s", "divergence_speed_m_s"} <= set(out)
+    print(out)
+    assert 24.0 < out["flutter_speed_m_s"] < 32.0
+    assert 20.0 < out["flutter_frequency_rad_s"] < 30.0
+    assert out["divergence_speed_m_s"] is None or out["divergence_speed_m_s"] > 36.0
