@@ -76,6 +76,25 @@ def test_simulate_writes_histories_and_plot(tmp_path, capsys):
     assert hist["q"].shape[0] == res["n_steps"] and fig.stat().st_size > 0
 
 
-def test_simulate_rejects_aircraft():
-    with pytest.raises(SystemExit, match="clamped wings"):
-        main(["simulate", "hale", "--time", "0.1"])
+def test_simulate_options_must_fit_the_case():
+    with pytest.raises(SystemExit, match="apply to clamped wings"):
+        main(["simulate", "hale", "--twist-rate", "1"])
+    with pytest.raises(SystemExit, match="has no elevator"):
+        main(["simulate", "patil-wing", "--elevator-doublet-deg", "1"])
+    with pytest.raises(SystemExit, match="dihedral kink"):
+        main(["simulate", "hale", "--n-elements", "10"])
+
+
+@pytest.mark.slow
+def test_simulate_aircraft_elevator_doublet(tmp_path, capsys):
+    # The coarse hale trimmed, then 1.5 s of strongly coupled flight with a 1-degree elevator
+    # doublet from t = 0.5 s (trailing edge down first): the nose drops, the flight holds trim
+    # before the input. ~3 min (trim and march compilations).
+    out = tmp_path / "h.npz"
+    main(["simulate", "hale", "--n-elements", "8", "--m-chordwise", "2", "--time", "1.5",
+          "--out", str(out), "--json"])
+    res = json.loads(capsys.readouterr().out)
+    assert res["pitch_deg"]["min"] < res["pitch_deg"]["trim"] - 0.1
+    hist = np.load(out)
+    before = hist["time"] < 0.5
+    assert np.abs(np.rad2deg(hist["euler"][before, 1]) - res["pitch_deg"]["trim"]).max() < 1e-6
