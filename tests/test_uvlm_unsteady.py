@@ -106,9 +106,10 @@ def test_reference_functions_match_json():
 
 def test_wagner_indicial_lift():
     """Impulsive start at alpha = 0.01: CL / (2 pi alpha) vs Jones' Wagner approximation for
-    1 <= s <= 50. Tolerance 0.02: the UVLM lies 0.5-1.3 % below (the explicit shedding delays
-    the circulatory lift by dt/2; Jones' fit is itself ~0.5 % off Wagner's function); the first
-    step (s = 0.25) carries the impulsive added-mass spike and is excluded."""
+    1 <= s <= 50. Tolerance 0.02: the UVLM lies within 1 % (-1.0 % to +0.35 %; Jones' fit is
+    itself ~0.5 % off Wagner's function); the first step (s = 0.25) carries the impulsive
+    added-mass spike, the second the rebound of the second-order (BDF2) rate after it
+    (phi = -0.38): both are excluded (s >= 1)."""
     alpha = 0.01
     t, cl, final, _ = run2d(case(alpha=alpha))
     s = 2 * U * t / CHORD
@@ -150,18 +151,24 @@ def test_kelvin_shedding_and_circulation_conservation():
 
 def test_kussner_sharp_edged_gust():
     """Sharp-edged gust w = 0.01 U convected at U; s from the gust front reaching the leading
-    edge. Vs Jones' three-term Kussner fit: within 0.015 for 2 <= s <= 50 (UVLM time/panel
-    discretisation of the gust entry; the front crosses one panel per step); vs the two-term
-    approximation in REFERENCES.md within 0.045, that fit's own departure from Kussner's
-    function (it differs from the three-term fit by up to 0.04)."""
+    edge. Vs Jones' three-term Kussner fit: within 0.015 for 2.5 <= s <= 50 (measured 0.011,
+    the 3-D/fit offset of the tail); vs the two-term approximation in REFERENCES.md within
+    0.045, that fit's own departure from Kussner's function (it differs from the three-term fit
+    by up to 0.04). While the front crosses the chord (one panel per step, so the circulation
+    history has a kink every step) and the step after it leaves (s = 2), the second-order (BDF2)
+    rate of the unsteady term overshoots: up to 0.046 above the three-term fit at M = 8
+    (0.026 at M = 16, 0.019 at M = 32); asserted within 0.05 for 0.5 <= s <= 2.5. The previous
+    one-sided rate stayed within 0.01 there but lagged smooth responses by half a step."""
     w = 0.01
     t, cl, _, _ = run2d(case(sharp=w))
     s = 2 * U * t / CHORD
     psi = cl / (2 * np.pi * w / U)
+    err3 = np.abs(psi - indicial(s, REF["kussner_jones_three_term"]))
+    assert np.max(err3[s >= 2.5]) < 0.015
+    assert np.max(err3[(s >= 0.5) & (s < 2.5)]) < 0.05
     sel = s >= 2.0
-    assert np.max(np.abs(psi[sel] - indicial(s, REF["kussner_jones_three_term"])[sel])) < 0.015
     assert np.max(np.abs(psi[sel] - indicial(s, REF["kussner_two_term"])[sel])) < 0.045
-    assert psi[0] < 0.25  # the lift builds up as the gust crosses the chord
+    assert psi[0] < 0.35  # the lift builds up as the gust crosses the chord (measured 0.30)
 
 
 def _harmonic_case(kind, k):
@@ -190,24 +197,24 @@ def _harmonic_case(kind, k):
                                     ("pitch", 1.0), ("sears", 0.5), ("sears", 1.0)])
 def test_theodorsen_and_sears(kind, k):
     """First harmonic of the lift over the last period vs Theodorsen (plunge; pitch about the
-    quarter chord) and Sears (convected sinusoidal gust). Magnitude within 1.5 % (M = 8 panel
-    and U dt = c/8 discretisation; measured 0.2-0.8 %). Phase: the explicit Kutta shedding
-    (seed Eq. 3: the new wake row takes the previous step's trailing-edge circulation) delays
-    the response by half a step, omega dt / 2 (3.6 deg at k = 0.5, 7.2 deg at k = 1); after
-    removing that known first-order lag the phase agrees within 1 deg."""
+    quarter chord) and Sears (convected sinusoidal gust), as a complex ratio (magnitude and
+    phase together, no lag removed): the loads are second order in omega dt = 2k/M (rate at
+    t + dt by BDF2, half the trailing-edge segment's force; see jaxsharp/uvlm/_loads.py), so
+    the tolerance scales as k^2: |ratio - 1| < 0.04 k^2 (M = 8; measured 0.004-0.005 at
+    k = 0.5, 0.019-0.036 at k = 1, Sears the largest; 0.0011-0.009 at M = 16). The previous
+    loads lagged by half a step, omega dt / 2 (7.2 deg, a 12 % complex error at k = 1), with
+    the magnitude within 1 %."""
     c, lift_ref, omega = _harmonic_case(kind, k)
     t, cl, _, _ = run2d(c)
     cl_ref = lift_ref / (0.5 * RHO * U**2 * CHORD)
-    cl_hat = first_harmonic(t, cl, omega)
-    assert abs(abs(cl_hat) / abs(cl_ref) - 1) < 0.015
-    lag = np.angle(cl_hat / cl_ref)
-    assert abs(lag + omega * DT / 2) < np.deg2rad(1.0), np.rad2deg(lag)
+    ratio = first_harmonic(t, cl, omega) / cl_ref
+    assert abs(ratio - 1) < 0.04 * k**2, (abs(ratio) - 1, np.rad2deg(np.angle(ratio)))
 
 
 @pytest.mark.slow
 def test_theodorsen_low_frequency():
     """Plunge at k = 0.1 and 0.2 (three periods, wake never truncated): magnitude within 1 %,
-    phase within 0.5 deg once the half-step shedding lag omega dt / 2 is removed."""
+    phase within 0.5 deg (no lag: the loads are second order in omega dt)."""
     for k in [0.1, 0.2]:
         c, lift_ref, omega = _harmonic_case("plunge", k)
         n = int(3 * 2 * np.pi / omega / DT)
@@ -218,7 +225,7 @@ def test_theodorsen_low_frequency():
         cl = np.asarray(loads.force_a[:, 2]) / (0.5 * RHO * U**2 * CHORD * SPAN2D)
         ratio = first_harmonic(t, cl, omega) / (lift_ref / (0.5 * RHO * U**2 * CHORD))
         assert abs(abs(ratio) - 1) < 0.01
-        assert abs(np.angle(ratio) + omega * DT / 2) < np.deg2rad(0.5)
+        assert abs(np.angle(ratio)) < np.deg2rad(0.5)
 
 
 def small_wing(mirror=False, m=3, n=8, span=4.0):
@@ -463,25 +470,26 @@ def test_theodorsen_pitching_moment():
     """Pitch about mid-chord (a = 0, behind the aerodynamic centre, where Theodorsen's pitch
     damping is positive): first harmonic of the moment about the axis vs Theodorsen.
 
-    The moment converges only to first order in 1/M (U dt = c/M, so time step and panel size
-    shrink together): with the loads at their points (unsteady term at the ring centres) the
-    complex error |M/M_th - 1| is ~0.9/M at k = 0.5 (0.25, 0.11, 0.05 for M = 4, 8, 16) and the
-    aerodynamic pitch damping (work per cycle, Im part) is 32 %, 70 %, 86 % of Theodorsen's
-    (k = 0.5; 16 %, 64 %, 84 % at k = 1.3). Asserted: magnitude at M = 8 within 5 % (measured
-    0.5 % at k = 0.5, 4 % at k = 1), damping between 55 % and 100 % of Theodorsen's at M = 8 and
-    always positive at M = 4, k = 1.3 (omega dt = 0.65, the Patil-wing torsion setting), and the
-    first-order convergence from M = 8 to 16. Before the fix (unsteady term lumped at the ring's
-    leading segment, c/2M ahead of its centre) the M = 8 damping was 39 % and 22 % of
-    Theodorsen's at k = 0.5 and 1, and at M = 4, k = 1.3 the air fed energy into the pitch motion
-    (work per cycle -0.35 times Theodorsen's). The moment at the quarter chord (a = -1/2) has
-    the same absolute error, larger relatively: 0.47, 0.75, 0.88, 0.94 of Theodorsen's for
-    M = 4, 8, 16, 32 at k = 0.5 (not asserted)."""
+    Second order in 1/M (U dt = c/M, time step and panel size shrink together), as the lift:
+    complex error |M/M_th - 1| 0.031, 0.0084, 0.0023 for M = 4, 8, 16 at k = 0.5 (0.065,
+    0.020, 0.0054 at k = 1.3; fitted order 1.7-1.9), aerodynamic pitch damping (work per cycle,
+    Im part) 92-98 % of Theodorsen's at M = 4 and 98-99.5 % at M >= 8 for k = 0.5-1.3.
+    Asserted at M = 8: complex error below 0.012 (k = 0.5) and 0.02 (k = 1; measured 0.0147),
+    damping within 5 %; at M = 4, k = 1.3 (omega dt = 0.65, the Patil-wing torsion setting):
+    complex error below 0.08 and damping above 90 % (measured 0.979); the second-order
+    convergence from M = 8 to 16 (ratio of errors below 0.35, measured 0.27; first order is
+    0.5); and the quarter-chord moment (a = -1/2) at M = 8, k = 0.5 within 0.02 (measured
+    0.013). The previous loads (one-sided rate, the full trailing-edge segment's force, which
+    nets -dt dGamma_{M-1}/dt, c/2 behind mid-chord) converged to first order, ~0.9/M: 0.25,
+    0.11, 0.05 at k = 0.5, damping 16 % and 64 % of Theodorsen's at M = 4 and 8, k = 1.3, and a
+    quarter-chord moment 0.75 of Theodorsen's at M = 8."""
     r4 = pitch_moment_ratio(4, 1.3)
     r8 = {k: pitch_moment_ratio(8, k) for k in (0.5, 1.0)}
     r16 = pitch_moment_ratio(16, 0.5)
-    for ratio, damping in r8.values():
-        assert abs(abs(ratio) - 1) < 0.05
-        assert 0.55 < damping < 1.0
-    assert r4[1] > 0.1  # measured 0.16; -0.35 (negative damping) before the fix
-    assert abs(r16[0] - 1) < 0.6 * abs(r8[0.5][0] - 1)  # first order: measured 0.46
-    assert r8[0.5][1] < r16[1] < 1.0
+    for k, (ratio, damping) in r8.items():
+        assert abs(ratio - 1) < {0.5: 0.012, 1.0: 0.02}[k]
+        assert abs(damping - 1) < 0.05
+    assert abs(r4[0] - 1) < 0.08
+    assert r4[1] > 0.9
+    assert abs(r16[0] - 1) < 0.35 * abs(r8[0.5][0] - 1)
+    assert abs(pitch_moment_ratio(8, 0.5, a=-0.5)[0] - 1) < 0.02

@@ -3,11 +3,33 @@
 For every bound segment ``F = rho * Gamma_seg * (V_local x dl)``, with ``V_local`` the air
 velocity relative to the lattice (free stream, body motion, gusts, minus the lattice's own
 motion) plus the velocity induced by all bound and wake vortices (mirror images included). The
-trailing-edge segment carries the net ``Gamma_wake[0] - Gamma[M-1]`` (as in Simpson's and
-SHARPy's KJ method): with the wake panel length ``U dt`` equal to the last bound panel's chord,
-the usual UVLM setting, this reproduces Theodorsen and Sears within 1 % in magnitude up to k = 1
-with M = 8, whereas omitting it overestimates the unsteady lift by O(chord / M). The unsteady
-term ``rho * dGamma/dt * area * normal`` is added per ring.
+unsteady term ``rho * dGamma/dt * area * normal`` is added per ring, with ``dGamma/dt`` the rate
+at the loads' time ``t + dt`` (second-order backward difference, see ``uvlm_step``). The
+trailing-edge segment carries the net ``Gamma_wake[0] - Gamma[M-1] = Gamma_{M-1}(t) -
+Gamma_{M-1}(t + dt)`` (the vortex shed over the step) and HALF of its Kutta-Joukowski force is
+applied.
+
+Why (2-D, linear, U dt = c / M = the ring chord dc, the usual UVLM setting). The wake is force
+free (it moves with the flow), so the force on the plate is the rate of the impulse of the whole
+discrete vortex system, ``rho d/dt (sum of all ring circulations * dc)``. A step changes it by
+``dc sum_i (Gamma_i(t + dt) - Gamma_i(t))`` plus the new wake row, ``dc Gamma_{M-1}(t)``; the
+second-order (BDF2) rate at ``t + dt`` of that sequence is ``rho dc sum_i dGamma_i/dt (t + dt)
++ rho U Gamma_{M-1}(t + dt/2) + O(dt^2)``, and ``Gamma_{M-1}(t + dt/2) = (Gamma_{M-1}(t) +
+Gamma_{M-1}(t + dt)) / 2 + O(dt^2)``: the bound segments' forces give ``rho U Gamma_{M-1}(t +
+dt)``, half the trailing-edge segment the rest. The full trailing-edge force (Simpson's and
+SHARPy's KJ method) gives ``rho U Gamma_{M-1}(t)`` and, with the one-sided rate (at ``t +
+dt/2``), loads measured to lag by half a step; without it the lift is ``O(dc dGamma/dt)``
+too large. In words: of the shed vortex's cell (one wake panel about the trailing edge) half
+lies on the plate, the other half cancels the unsteady pressure of the wake next to the edge,
+which carries no pressure jump. With the forces at the points below, lift and pitching moment
+are then measured to converge to second order in 1/M (tests/test_uvlm_unsteady.py:
+Theodorsen's moment about mid-chord within 3 % at M = 4, k = 0.5, where the previous loads
+were 25 % off, and 98 % of the pitch damping at M = 4, k = 1.3, where they gave 16 %).
+Costs: on a non-smooth history the BDF2 rate overshoots for a step (a sharp-edged gust
+entering the chord: +0.045 in Kussner's function at M = 8, shrinking with M); an impulsive
+start from ``init_state`` (zero previous rate) shows a 1.5x first-step added-mass spike and a
+rebound on the second. In steady flow the trailing-edge segment's strength and the rates
+vanish: steady loads are unchanged.
 
 Forces are lumped on the M+1 spanwise ring segments ("ring lines", the last one being the
 trailing-edge segment) at their midpoints, so that the moment of the lumped forces is the moment
@@ -17,11 +39,7 @@ centre = the mean of its four corners = the mean of its leading- and trailing-se
 goes half to the ring's leading and half to its trailing segment. Half the force on each side
 segment (shared by two rings) still goes to each ring's leading segment, half a ring chord ahead
 of the segment's midpoint: those forces come from spanwise velocities only (small, mostly at the
-tips), and keeping them there leaves steady results unchanged to round-off (in steady flow the
-unsteady term and the trailing-edge segment's net strength vanish). Lumping the unsteady term at
-the leading segment, as done before, moved it forward by half a ring chord, c / 2M: for a plate
-pitching about mid-chord at k = 0.5-1.3 with M = 4 that turned the aerodynamic pitch damping
-negative. The moment still converges only to first order in 1/M (see the Theodorsen moment test).
+tips), and keeping them there leaves steady results unchanged to round-off.
 """
 
 import equinox as eqx
@@ -89,6 +107,7 @@ def panel_loads(rho, span_strength, chord_strength, span_seg, chord_seg, v_span,
     """Forces (M+1, N, 3) lumped at the spanwise segments' midpoints (M+1, N, 3) (module doc)."""
     (mid_s, dl_s), (_, dl_c) = span_seg, chord_seg
     f = rho * span_strength[..., None] * jnp.cross(v_span, dl_s)  # (M+1, N, 3)
+    f = f.at[-1].multiply(0.5)  # trailing-edge segment: half on the plate (module doc)
     f_chord = rho * chord_strength[..., None] * jnp.cross(v_chord, dl_c)  # (M, N+1, 3)
     # half of each side segment's force on the ring's leading segment; the unsteady term at the
     # ring centre (half on its leading, half on its trailing segment)

@@ -5,7 +5,9 @@ Step n -> n+1 (time ``t + dt``), given the lattice at the new time:
    their convection velocity (stored at the end of the previous step; Euler or Adams-Bashforth 2),
    oldest row dropped; circulations shift with row 0 = previous trailing-edge ring circulation;
 2. non-penetration solve for the bound circulation (LU);
-3. loads (Kutta-Joukowski per segment + ``rho dGamma/dt A n``);
+3. loads (Kutta-Joukowski per segment + ``rho dGamma/dt A n``, the rate at ``t + dt`` by the
+   second-order backward difference ``1.5 (Gamma_{n+1} - Gamma_n) / dt - 0.5 circulation_dot``;
+   the state keeps the first-order rate over the step);
 4. convection velocities of the wake vertices for the next step (air velocity; plus the induced
    velocity for a free wake), evaluated in the same pass as the loads' local velocities.
 """
@@ -179,6 +181,9 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
             [g.reshape(-1) for g in gam]))), "uvlm_step: non-finite circulation (wake "
             "diverged or singular lattice); try a larger core_radius or smaller dt.")
     gdot = tuple((g1 - g0) / dt for g1, g0 in zip(gam, state.circulation, strict=True))
+    # the loads' d(Gamma)/dt at t + dt, second order (BDF2, from the stored previous rate)
+    gdot_loads = tuple(1.5 * g - 0.5 * g0 for g, g0 in zip(gdot, state.circulation_dot,
+                                                             strict=True))
 
     # 3-4. loads, and wake convection velocities for the next step
     free = isinstance(wake, FreeWake)
@@ -190,7 +195,7 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
         slices.append((k, k + nv))
         k += nv
     sources = (bound_system(data), wake_system(data, new_wv))
-    loads, u_extra = loads_and_velocities(data, flow, t1, rho, gam, gdot,
+    loads, u_extra = loads_and_velocities(data, flow, t1, rho, gam, gdot_loads,
                                           tuple(w[0] for w in new_wg), sources,
                                           (flatten(gam), flatten(new_wg)), extra, core_radius,
                                           mp, chunk_size)
