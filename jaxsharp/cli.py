@@ -643,9 +643,9 @@ def demo_result() -> dict:
 
     out = {}
     t0 = time.perf_counter()
-    _log("[1/5] Patil wing: clamped natural frequencies (32 elements)")
+    _log("[1/6] Patil wing: clamped natural frequencies (32 elements)")
     out["patil_modes"] = modes_result("patil-wing", n_modes=6, n_elements=32)
-    _log("[2/5] Patil wing: large static deflection under a vertical dead tip load")
+    _log("[2/6] Patil wing: large static deflection under a vertical dead tip load")
     model = _case("patil-wing", n_elements=32).beam
     loads = zero_loads(model)
     tip = model.n_nodes - 1
@@ -658,11 +658,15 @@ def demo_result() -> dict:
                              "tip_shortening_m": float(16.0 - r_tip[1]),
                              "newton_steps": int(sol.n_steps),
                              "residual_norm": float(sol.residual_norm)}
-    _log("[3/5] Patil wing: steady rigid aerodynamics at 2 deg, 25 m/s")
+    _log("[3/6] Patil wing: steady rigid aerodynamics at 2 deg, 25 m/s")
     out["patil_aero"] = aero_result("patil-wing", 2.0, 25.0)
-    _log("[4/5] HALE test aircraft: trimmed level flight at 30 m/s, 20 km")
+    _log("[4/6] HALE test aircraft: trimmed level flight at 30 m/s, 20 km")
     out["hale_trim"] = trim_result("hale")
-    _log("[5/5] HALE aircraft: nonlinear flight through a 1-cos gust from trim (coarse mesh)")
+    _log("[5/6] HALE aircraft: open-loop stability, flexible (linearized at trim, coarse mesh)")
+    out["hale_stability"] = stability_result("hale", n_wing=8, n_tail=2, n_fin=1, n_fuselage=2,
+                                             m_chordwise=1, wake_chords=12.0,
+                                             check_equilibrium=False)
+    _log("[6/6] HALE aircraft: nonlinear flight through a 1-cos gust from trim (coarse mesh)")
     out["hale_gust"] = simulate_aircraft_result(
         "hale", duration=3.0, m_chordwise=2, n_wing=8, gust_amplitude=0.01 * 30.0,
         gust_length=48.0, elevator_doublet_deg=0.0, chunk=60)
@@ -693,6 +697,13 @@ def cmd_demo(args) -> int:
               f" elevator = {t['elevator_deg']:.3f} deg, thrust = {t['thrust_n']:.3f} N per "
               f"propeller, tip deflection = {t.get('tip_deflection_m', float('nan')):.3f} m, "
               f"root bending = {t.get('root_element_bending_moment_n_m', float('nan')):.1f} N m")
+        st = r["hale_stability"]
+        print(f"\nHALE open-loop stability at {st['u_inf_m_s']} m/s ({st['n_states']} states, "
+              f"coarse mesh; seed: flexible short period -2.18 +- 1.57i, Dutch roll "
+              f"-0.32 +- 1.23i):")
+        for label, e in st["flight_modes"].items():
+            print(f"  {label:<14} {e['re']:+8.3f} {e['im']:+8.3f}i 1/s")
+        print(f"  unstable eigenvalues (|s| <= {st['max_rad_s']:.0f} 1/s): {st['n_unstable']}")
         g = r["hale_gust"]
         d, p = g["tip_deflection_m"], g["pitch_deg"]
         print(f"\nHALE through a {g['gust_amplitude_m_s']:.1f} m/s, 48 m 1-cos gust from trim "
