@@ -131,14 +131,14 @@ def test_jacobians_against_finite_differences():
         assert np.abs(fd - an).max() < 1e-5 * np.abs(an).max()
 
 
-def _settings():
+def _settings(n_subiterations=1):
     from jaxsharp.beam import Newmark
     from jaxsharp.coupled import CoupledSettings
     from jaxsharp.uvlm import FrozenWake
 
     # the linearized step is the strongly coupled one (linearize_trimmed_aircraft's default)
     return CoupledSettings(Newmark(free_flying=True, reference_node=0), wake=FrozenWake(),
-                           m_wake=M_WAKE, n_subiterations=1)
+                           m_wake=M_WAKE, n_subiterations=n_subiterations)
 
 
 @pytest.mark.slow  # compiles the nonlinear coupled step (~1-2 min)
@@ -154,14 +154,20 @@ def test_residual_vanishes_on_the_nonlinear_step(flexible):
                         st.beam.v_a + jnp.array([0.0, 0.1, 0.2])))
     s0 = eqx.tree_at(lambda s: s.beam, st, beam)
     thrust = lin.trim.thrust * jnp.ones(model.n_thrust)
-    s1, out = eqx.filter_jit(coupled_step)(model, s0, st.controls, thrust, lin.dt, _settings(),
+    # the march needs its strong-coupling sub-iterations converged (one relaxed pass left a
+    # residual of 1e4 in force units): 12 passes
+    march = _settings(12)
+    s1, out = eqx.filter_jit(coupled_step)(model, s0, st.controls, thrust, lin.dt, march,
                                            u_inf_a=jnp.zeros(3))
     assert int(out.newton_result) == 0
     res = coupled_residual(model, st, lin.dt, _settings(), jnp.zeros(3))
-    r = res(coupled_state_vector(model, s1), coupled_state_vector(model, s0),
-            {"controls": st.controls, "thrust": thrust})
-    leaves = jax.tree_util.tree_leaves(r)
-    assert max(float(jnp.max(jnp.abs(x))) for x in leaves if x.size) < 1e-6
+    u = {"controls": st.controls, "thrust": thrust}
+    x0, x1 = coupled_state_vector(model, s0), coupled_state_vector(model, s1)
+    stepped = jax.tree_util.tree_leaves(res(x1, x0, u))
+    unstepped = jax.tree_util.tree_leaves(res(x0, x0, u))  # the scale: R without the step
+    for a, b in zip(stepped, unstepped, strict=True):
+        if a.size:
+            assert float(jnp.max(jnp.abs(a))) < 1e-6 * max(float(jnp.max(jnp.abs(b))), 1.0)
 
 
 def _flight_modes(lin):
@@ -225,13 +231,13 @@ def test_stability_cli_rejects_wings():
 
 @pytest.mark.slow  # the default sweep: Patil wing 8 elements, M = 8, 7 speeds (~3-5 min)
 def test_flutter_cli_json(capsys):
-    # the validated linear model of tests/test_linear_coupled.py (flutter 27.9 m/s at
-    # 25.2 rad/s, divergence 39.9 m/s; references 32.21 m/s, 22.61 rad/s, 37.29 m/s), swept
-    # 20..44 m/s every 4 m/s
+    # the linear model of tests/test_linear_coupled.py swept 20..44 m/s every 4 m/s: measured
+    # flutter 32.26 m/s at 22.94 rad/s, divergence 39.6 m/s with the second-order UVLM loads
+    # (5cbff0d; 27.5 m/s at 25.4 rad/s before), references 32.21 m/s, 22.61 rad/s, 37.29 m/s
     assert main(["flutter", "patil-wing", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert {"flutter_speed_m_s", "flutter_frequency_rad_s", "divergence_speed_m_s"} <= set(out)
     print(out)
-    assert 24.0 < out["flutter_speed_m_s"] < 32.0
-    assert 20.0 < out["flutter_frequency_rad_s"] < 30.0
+    assert 28.0 < out["flutter_speed_m_s"] < 36.0
+    assert 20.0 < out["flutter_frequency_rad_s"] < 26.0
     assert out["divergence_speed_m_s"] is None or out["divergence_speed_m_s"] > 36.0
