@@ -776,7 +776,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--u-step", type=float, default=None, help="sweep step (m/s)")
     f.add_argument("--n-elements", type=int, default=8)
     f.add_argument("--m-chordwise", type=int, default=8,
-                   help="chordwise panels (M = 4 under-damps torsion; default 8)")
+                   help="chordwise panels (default 8)")
     f.add_argument("--wake-chords", type=float, default=12.0, help="frozen wake length")
     f.add_argument("--json", action="store_true")
     f.set_defaults(func=cmd_flutter)

@@ -4,10 +4,10 @@ marching below and above the flutter speed, weak against strong coupling, input 
 The Patil wing (8 elements, M = 8 chordwise panels, U dt = c / 8, 96 wake rows = 12 chords)
 starts undeformed at zero incidence with a twist-rate perturbation; the response is the tip twist.
 Reference flutter speed 32.21 m/s (REFERENCES.md); the march must decay at 24 m/s (25 % below)
-and grow at 36 m/s (12 % above, still below divergence at 37.3 m/s). M = 8 is needed: with
-M = 4 the UVLM's unsteady pitching moment about mid-chord carries a first-order phase error
-(about 0.9 / M, see tests/test_uvlm_unsteady.py) that leaves the torsion mode under-damped, and
-the march grows already at 12-24 m/s.
+and grow at 36 m/s (12 % above, still below divergence at 37.3 m/s). M = 8 as in the linear
+flutter study (32.3 m/s, tests/test_linear_coupled.py). Before the UVLM's unsteady loads were
+made second order in 1/M (commit 5cbff0d) the pitching moment carried a first-order error of
+about 0.9 / M, and with M = 4 this march grew already at 12-24 m/s.
 """
 
 import equinox as eqx

@@ -2,11 +2,13 @@
 march against the nonlinear ``coupled_simulate`` at small amplitude (frozen wake in both, same
 dt), and the flutter bracket of the nonlinear time-march test (decays at 24 m/s, grows at 36).
 
-Patil wing, 8 elements, M = 8 chordwise panels (M = 4 under-damps torsion, see
-tests/test_coupled_dynamics.py), U dt = c / 8, 96 wake rows, weak coupling; 1040 states
-(free-node q, q_dot, q_ddot: 144; bound circulation and rate: 128; wake circulation: 768).
-Measured (sweep 20..40 m/s every 2 m/s): flutter 27.9 m/s at 25.2 rad/s, divergence 39.9 m/s
-(references 32.21 m/s, 22.61 rad/s, 37.29 m/s). One compiled linearization serves every speed.
+Patil wing, 8 elements, M = 8 chordwise panels, U dt = c / 8, 96 wake rows, weak coupling;
+1040 states (free-node q, q_dot, q_ddot: 144; bound circulation and rate: 128; wake
+circulation: 768). Measured with the second-order unsteady loads (commit 5cbff0d; ``jaxsharp
+flutter patil-wing``): flutter 32.26 m/s at 22.9 rad/s, divergence 39.6 m/s (references 32.21
+m/s, 22.61 rad/s, 37.29 m/s: the 3-D lattice's tip losses delay divergence). Before that fix
+the first-order pitching-moment error gave 27.9 m/s at M = 8 (M = 16: between 30 and 32 m/s;
+M = 4: unstable below 14 m/s). One compiled linearization serves every speed.
 """
 
 import equinox as eqx
@@ -97,8 +99,9 @@ def _physical(ss):
 
 def test_flutter_bracket(wing):
     # 24 m/s: every physical eigenvalue stable or neutral; the least damped non-neutral one is
-    # the flutter branch, Re s = -0.32 1/s at 26.8 rad/s. 36 m/s: exactly one unstable
-    # pair, Re s = 2.18 1/s at 21.4 rad/s (bound: within 3 rad/s of 22, the reference 22.61
+    # the flutter branch (Re s = -0.32 1/s at 26.8 rad/s with the first-order loads before
+    # 5cbff0d; more damped now). 36 m/s: exactly one unstable pair (was Re s = 2.18 1/s at
+    # 21.4 rad/s) (bound: within 3 rad/s of 22, the reference 22.61
     # flutter frequency and the time-march's growing mode); no unstable real root (divergence
     # is above 38 m/s).
     _, systems = wing
