@@ -11,14 +11,14 @@ eps / rc^2, which central differences with steps of 1e-6..1e-8 resolve but the e
 at eps = 0 (zero by the on-axis guard of the Biot-Savart kernel) does not see: measured
 discrepancies up to 13 % in single columns with rc = 1e-4, 1e-8 relative with rc = 1e-2.
 
-Measured on this mesh (406 states, strong coupling, U = 30 m/s): short period -5.26 +- 2.02i
-(1e3-stiff) and -2.03 +- 1.49i (flexible), rigid Dutch roll -0.52 +- 1.44i (seed: rigid
--4.53 +- 1.67i and -0.41 +- 1.3i, flexible short period -2.18 +- 1.57i). On the reduced mesh of
-the stability study (16 wing panels, tail 4, fin 2, fuselage 5, M = 4, 60 wake rows, 2000
-states): rigid phugoid -0.0128 +- 0.270i, Dutch roll -0.498 +- 1.385i, spiral +0.031 (unstable);
-flexible phugoid -0.0101 +- 0.289i, short period -2.01 +- 1.78i, Dutch roll -0.414 +- 1.270i,
-spiral -0.051, and one unstable pair +0.30 +- 27.4i (yaw with antisymmetric in-plane wing
-bending).
+Measured on this mesh (406 states, strong coupling, U = 30 m/s, UVLM loads before 5cbff0d):
+short period -5.26 +- 2.02i (1e3-stiff) and -2.03 +- 1.49i (flexible), rigid Dutch roll
+-0.52 +- 1.44i (seed: rigid -4.53 +- 1.67i and -0.41 +- 1.3i, flexible short period
+-2.18 +- 1.57i). On the reduced mesh of the stability study (16 wing panels, tail 4, fin 2,
+fuselage 5, M = 4, 60 wake rows, 2000 states, UVLM loads of 5cbff0d): rigid phugoid
+-0.0128 +- 0.270i, short period -4.13 +- 2.29i, Dutch roll -0.501 +- 1.382i, spiral +0.031
+(unstable); flexible phugoid -0.0101 +- 0.289i, short period -2.00 +- 1.77i, Dutch roll
+-0.416 +- 1.267i, spiral -0.051; unstable eigenvalues only near the Nyquist frequency.
 """
 
 import json
