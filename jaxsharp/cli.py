@@ -247,6 +247,16 @@ def simulate_result(name: str, *, u_inf: float = 25.0, alpha_deg: float = 1.0,
               "tip_twist_deg_final": float(np.rad2deg(hist["q"][-1, -1, 4])),
               "root_bending_moment_n_m_max": float(np.abs(hist["root_moment_b"][:, 1]).max()),
               "lift_n_final": float(hist["lift"][-1])}
+    panels = [(hist["tip_deflection"], "tip deflection (m)"),
+              (np.rad2deg(hist["q"][:, -1, 4]), "tip twist (deg)"),
+              (hist["root_moment_b"][:, 1], "root bending (N m)")]
+    _save_and_plot(result, hist, out, plot, panels, f"{name}: U = {u_inf} m/s")
+    return result
+
+
+def _save_and_plot(result: dict, hist: dict, out, plot, panels, title) -> None:
+    """Write the histories to ``out`` (.npz) and ``panels`` [(values, label)] against time to
+    ``plot`` (.png) when given, recording the file names in ``result``."""
     if out:
         np.savez(out, **hist)
         result["histories_file"] = out
@@ -256,19 +266,16 @@ def simulate_result(name: str, *, u_inf: float = 25.0, alpha_deg: float = 1.0,
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
-        axes[0].plot(hist["time"], hist["tip_deflection"])
-        axes[0].set_ylabel("tip deflection (m)")
-        axes[1].plot(hist["time"], np.rad2deg(hist["q"][:, -1, 4]))
-        axes[1].set_ylabel("tip twist (deg)")
-        axes[2].plot(hist["time"], hist["root_moment_b"][:, 1])
-        axes[2].set_ylabel("root bending (N m)")
-        axes[2].set_xlabel("time (s)")
-        fig.suptitle(f"{name}: U = {u_inf} m/s")
+        fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.2 * len(panels) + 0.4),
+                                 sharex=True)
+        for ax, (values, label) in zip(axes, panels, strict=True):
+            ax.plot(hist["time"], values)
+            ax.set_ylabel(label)
+        axes[-1].set_xlabel("time (s)")
+        fig.suptitle(title)
         fig.savefig(plot, dpi=100)
         plt.close(fig)
         result["plot_file"] = plot
-    return result
 
 
 def _march_in_chunks(march, model, state, n_chunks, chunk, inputs=None):
@@ -366,29 +373,10 @@ def simulate_aircraft_result(name: str, *, u_inf: float | None = None, duration:
                                    "min": float(hist["tip_deflection"].min())},
               "root_bending_moment_n_m_max": float(np.abs(hist["root_moment_b"][:, 1]).max()),
               "coupling_residual_m_max": float(hist["coupling_change"].max())}
-    if out:
-        np.savez(out, **hist)
-        result["histories_file"] = out
-    if plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
-        axes[0].plot(hist["time"], np.rad2deg(hist["controls"][:, k]))
-        axes[0].set_ylabel("elevator (deg)")
-        axes[1].plot(hist["time"], pitch)
-        axes[1].set_ylabel("pitch (deg)")
-        axes[2].plot(hist["time"], hist["position_g"][:, 2])
-        axes[2].set_ylabel("altitude change (m)")
-        axes[3].plot(hist["time"], hist["tip_deflection"])
-        axes[3].set_ylabel("tip deflection (m)")
-        axes[3].set_xlabel("time (s)")
-        fig.suptitle(f"{name}: U = {u_inf} m/s")
-        fig.savefig(plot, dpi=100)
-        plt.close(fig)
-        result["plot_file"] = plot
+    panels = [(np.rad2deg(hist["controls"][:, k]), "elevator (deg)"), (pitch, "pitch (deg)"),
+              (hist["position_g"][:, 2], "altitude change (m)"),
+              (hist["tip_deflection"], "tip deflection (m)")]
+    _save_and_plot(result, hist, out, plot, panels, f"{name}: U = {u_inf} m/s")
     return result
 
 
