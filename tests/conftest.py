@@ -10,15 +10,17 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-import jaxsharp  # noqa: E402,F401
-
 import pytest  # noqa: E402
 
-# The heaviest compilations (coupled linearizations, the notebooks that repeat them) take several
-# GB each: run them one after another on one xdist worker (``--dist loadgroup``; every other
-# file is its own group, i.e. ``loadfile``), so two of them never compile at once on a 24 GB
-# machine (a worker was killed by an XLA abort when they did).
-_HEAVY = {"test_notebooks.py", "test_linear_coupled.py", "test_linear_aircraft.py"}
+import jaxsharp  # noqa: E402,F401
+
+# The heaviest compilations (coupled marches and linearizations, the notebooks that repeat them)
+# take several GB each: run them one after another on one xdist worker (``--dist loadgroup``;
+# every other file is its own group, i.e. ``loadfile``), so two of them never compile at once on
+# a 24 GB machine (in a CI dry run two workers died in XLA compiles, an abort and a segfault,
+# when they did).
+_HEAVY = {"test_notebooks.py", "test_linear_coupled.py", "test_linear_aircraft.py",
+          "test_coupled_dynamics.py", "test_coupled_aircraft.py"}
 
 
 def pytest_collection_modifyitems(config, items):
