@@ -1,5 +1,6 @@
 """Shared test configuration: float64 everywhere, deterministic CPU runs."""
 
+import gc
 import os
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
@@ -27,3 +28,15 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         name = item.path.name
         item.add_marker(pytest.mark.xdist_group("heavy" if name in _HEAVY else name))
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """Drop this file's compiled XLA programs and traces when it ends.
+
+    A worker otherwise keeps every executable of every file it ran (GBs by the end of the run),
+    on top of the next file's compiles.
+    """
+    yield
+    jax.clear_caches()
+    gc.collect()
