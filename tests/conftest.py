@@ -1,5 +1,6 @@
 """Shared test configuration: float64 everywhere, deterministic CPU runs."""
 
+import ctypes
 import gc
 import os
 
@@ -35,8 +36,23 @@ def _release_compiled_programs():
     """Drop this file's compiled XLA programs and traces when it ends.
 
     A worker otherwise keeps every executable of every file it ran (GBs by the end of the run),
-    on top of the next file's compiles.
+    on top of the next file's compiles. ``malloc_trim`` hands the freed heap back to the system:
+    measured on a Patil-wing linearization, clearing the caches alone took the worker's
+    resident memory from 2.77 to 2.65 GB, the trim to 0.53 GB.
     """
     yield
     jax.clear_caches()
     gc.collect()
+    if _LIBC is not None:
+        _LIBC.malloc_trim(0)
+
+
+def _libc():
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        return libc if hasattr(libc, "malloc_trim") else None  # glibc only
+    except OSError:
+        return None
+
+
+_LIBC = _libc()

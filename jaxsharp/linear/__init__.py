@@ -5,7 +5,8 @@
 ``jax.jacfwd``; ``tangent``/``tangent_step`` give the matrix-free :class:`TangentSystem` (the
 ``jax.linearize`` tangent map of the step). ``eigen`` computes discrete and continuous
 eigenvalues (dense QZ after exact elimination of constraint rows, or shift-invert Arnoldi),
-``flight_mode_labels`` names them, ``eigen_sweep``/``find_crossings``/``flutter_speed`` give
+``flight_mode_labels`` names them, ``gust_inputs`` gives the gust input sequence of a field
+(``linearize_coupled(gust=True)``), ``eigen_sweep``/``find_crossings``/``flutter_speed`` give
 flutter and divergence, the flutter speed being differentiable. ``linearize_trimmed_aircraft``
 and ``aircraft_stability`` give the labelled flight and aeroelastic modes of a trimmed
 free-flying aircraft.
@@ -19,6 +20,7 @@ from ._coupled import coupled_equilibrium as coupled_equilibrium
 from ._coupled import coupled_residual as coupled_residual
 from ._coupled import coupled_state_vector as coupled_state_vector
 from ._coupled import equilibrium_residual as equilibrium_residual
+from ._coupled import gust_input_names as gust_input_names
 from ._coupled import linearize_clamped_wing as linearize_clamped_wing
 from ._coupled import linearize_coupled as linearize_coupled
 from ._eigen import Eigen as Eigen
@@ -35,6 +37,8 @@ from ._flutter import FlutterResult as FlutterResult
 from ._flutter import eigen_sweep as eigen_sweep
 from ._flutter import find_crossings as find_crossings
 from ._flutter import flutter_speed as flutter_speed
+from ._gust import collocation_points_g as collocation_points_g
+from ._gust import gust_inputs as gust_inputs
 from ._linearize import TangentSystem as TangentSystem
 from ._linearize import linearize as linearize
 from ._linearize import linearize_step as linearize_step

@@ -89,12 +89,12 @@ def kinetic_energy_scales(model, system: DescriptorStateSpace, state) -> Float[A
 
 
 @eqx.filter_jit
-def _linearize_at_trim(model, trim_solution, u_inf, dt, settings, check_equilibrium):
+def _linearize_at_trim(model, trim_solution, u_inf, dt, settings, check_equilibrium, gust):
     from ..coupled import trimmed_initial_state
 
     state = trimmed_initial_state(model, trim_solution, dt, settings, u_inf)
     thrust = trim_solution.thrust * jnp.ones(model.n_thrust)
-    ss = linearize_coupled(model, state, dt, settings, jnp.zeros(3), thrust=thrust)
+    ss = linearize_coupled(model, state, dt, settings, jnp.zeros(3), thrust=thrust, gust=gust)
     if check_equilibrium:
         res = jnp.stack(equilibrium_residual(model, state, dt, settings, jnp.zeros(3),
                                              thrust=thrust))
@@ -105,7 +105,8 @@ def _linearize_at_trim(model, trim_solution, u_inf, dt, settings, check_equilibr
 
 def linearize_trimmed_aircraft(model, u_inf, *, m_wake: int, dt=None, trim_solution=None,
                                numerical_damping=0.0, n_subiterations: int = 1,
-                               check_equilibrium: bool = True) -> AircraftLinearization:
+                               check_equilibrium: bool = True, gust: bool = False
+                               ) -> AircraftLinearization:
     """Trim a free-flying ``model`` at ``u_inf`` (m/s) and linearize its coupled step there.
 
     - ``m_wake`` (static): frozen wake rows (wake length ``m_wake u_inf dt``; the last row is
@@ -123,6 +124,8 @@ def linearize_trimmed_aircraft(model, u_inf, *, m_wake: int, dt=None, trim_solut
 
     - ``check_equilibrium`` (static): also take one nonlinear step from the operating point
       (``equilibrium_residual``; NaN when off), which compiles the nonlinear coupled step too.
+    - ``gust`` (static): add the gust inputs (air velocity in G at every collocation point,
+      :func:`linearize_coupled`; sequences for a field from :func:`~jaxsharp.linear.gust_inputs`).
 
     Frozen wake (:class:`~jaxsharp.uvlm.FrozenWake`). One compiled program per mesh, ``m_wake``
     and coupling; ``u_inf``, ``dt``, ``numerical_damping`` and the model's arrays are traced.
@@ -142,7 +145,7 @@ def linearize_trimmed_aircraft(model, u_inf, *, m_wake: int, dt=None, trim_solut
     settings = CoupledSettings(newmark, wake=FrozenWake(), m_wake=int(m_wake),
                                n_subiterations=n_subiterations)
     ss, state, res, scales = _linearize_at_trim(model, trim_solution, u_inf, dt, settings,
-                                                bool(check_equilibrium))
+                                                bool(check_equilibrium), bool(gust))
     return AircraftLinearization(ss, trim_solution, state, u_inf, dt, res, scales)
 
 

@@ -55,7 +55,8 @@ from ._names import make_layout
 from ._statespace import DescriptorStateSpace
 
 __all__ = ["linearize_coupled", "coupled_residual", "coupled_state_vector",
-           "coupled_equilibrium", "linearize_clamped_wing", "equilibrium_residual"]
+           "coupled_equilibrium", "linearize_clamped_wing", "equilibrium_residual",
+           "gust_input_names"]
 
 
 def _free_nodes(model) -> np.ndarray:
@@ -179,7 +180,9 @@ _AERO_KEYS = ("controls", "gamma", "gamma_dot", "gamma_wake")
 
 def coupled_residual(model, state_eq: CoupledState, dt, settings, u_inf_a):
     """The residual ``R(x+, x, u)`` of the coupled step on the linear state pytree
-    (:func:`coupled_state_vector`; inputs ``{'controls', 'thrust'}``), everything that is not
+    (:func:`coupled_state_vector`; inputs ``{'controls', 'thrust'}`` and optionally ``'gust'``,
+    a dict over surfaces of ``(M, N, 3)`` air velocities in G (m/s) at the collocation points at
+    ``t + dt``, see :func:`linearize_coupled`), everything that is not
     a state held at ``state_eq`` (see :func:`linearize_coupled`). ``R(x+, x, u) = 0`` for
     ``x+`` the state after one :func:`~jaxsharp.coupled.coupled_step` from ``x``."""
     from ..beam import newmark_residual
@@ -198,9 +201,12 @@ def coupled_residual(model, state_eq: CoupledState, dt, settings, u_inf_a):
         struct = sn.beam if strong else _predict(s.beam, dt)
         controls_dot = (u["controls"] - s.controls) / dt
         lat, vel = lattice(model, struct.q, struct.q_dot, u["controls"], controls_dot)
-        aero, loads = uvlm_step(lat, vel, _flow(model, struct, u_inf_a, None), s.aero, dt,
-                                model.rho, wake=settings.wake, core_radius=model.core_radius,
-                                throw=False, far_wake=settings.far_wake)
+        flow = _flow(model, struct, u_inf_a, None)
+        gust = (None if "gust" not in u else
+                tuple(u["gust"][k] @ flow.c_ga for k in keys))  # G -> A at the attitude
+        aero, loads = uvlm_step(lat, vel, flow, s.aero, dt, model.rho, wake=settings.wake,
+                                core_radius=model.core_radius, throw=False,
+                                far_wake=settings.far_wake, panel_gust_a=gust)
         nodal = nodal_aero_loads(model.surfaces, model.beam.n_nodes, struct.q, lat,
                                  loads.panel_force_a)
         beam_loads = structural_loads(model, nodal, u["thrust"], jnp.zeros(3))
@@ -225,8 +231,20 @@ def coupled_residual(model, state_eq: CoupledState, dt, settings, u_inf_a):
     return residual
 
 
+def gust_input_names(model) -> list[str]:
+    """Names of the gust inputs of :func:`linearize_coupled` (``gust=True``), in input order:
+    ``gust.<surface>[i,j,c]`` the component ``c`` (0, 1, 2: x, y, z of G) of the air velocity at
+    the collocation point of chordwise panel ``i``, spanwise panel ``j``."""
+    return list(make_layout({"gust": _zero_gust(model)}, "u").names)
+
+
+def _zero_gust(model) -> dict:
+    return {k: jnp.zeros((s.offsets_a.shape[0] - 1, s.offsets_a.shape[1] - 1, 3))
+            for k, s in zip(_surface_keys(model), model.surfaces, strict=True)}
+
+
 def linearize_coupled(model, state_eq: CoupledState, dt, settings, u_inf_a, *, thrust=None,
-                      outputs=None) -> DescriptorStateSpace:
+                      outputs=None, gust: bool = False) -> DescriptorStateSpace:
     """Descriptor state space ``E x+ = A x + B u, y = C x + D u`` of the coupled step about
     ``state_eq`` (module docstring for the state, inputs and outputs).
 
@@ -249,6 +267,11 @@ def linearize_coupled(model, state_eq: CoupledState, dt, settings, u_inf_a, *, t
       ``u_inf_a`` (3,) m/s free stream in A; ``thrust`` (p,) N operating thrust (default 0).
     - ``outputs(x, u)``: outputs on the state pytree (default: ``tip_deflection`` m,
       ``tip_twist`` rad, ``root_bending_moment`` N m).
+    - ``gust`` (static): add the gust inputs, the air velocity (m/s, in G, three components) at
+      every collocation point at ``t + dt`` (names :func:`gust_input_names`; the sequence for a
+      gust field from :func:`~jaxsharp.linear.gust_inputs`). They enter the non-penetration
+      condition and the bound segments' Kutta-Joukowski velocities (mean of the adjacent
+      panels' values), as a field does in the nonlinear step; they do not move the frozen wake.
 
     Jacobians by ``jax.jacfwd`` in column blocks (beam / aerodynamic states), so the Biot-Savart
     geometry derivatives are taken for the beam columns only. Jittable with ``dt`` and
@@ -261,9 +284,12 @@ def linearize_coupled(model, state_eq: CoupledState, dt, settings, u_inf_a, *, t
     thrust0 = jnp.zeros(model.n_thrust) if thrust is None else jnp.asarray(thrust, jnp.float64)
     x0 = coupled_state_vector(model, state_eq)
     u0 = {"controls": state_eq.controls, "thrust": thrust0}
+    if gust:
+        u0["gust"] = _zero_gust(model)
     h = _default_outputs(model, state_eq) if outputs is None else outputs
     names = _state_names(model, x0)
-    input_names = ([f"controls[{n}]" for n in model.control_names]
+    input_names = ([f"controls[{n}]" for n in model.control_names]  # sorted keys: controls,
+                   + (gust_input_names(model) if gust else [])      # gust, thrust
                    + [f"thrust[{i}]" for i in range(model.n_thrust)])
     residual = coupled_residual(model, state_eq, dt, settings, u_inf_a)
 
@@ -280,7 +306,8 @@ def linearize_coupled(model, state_eq: CoupledState, dt, settings, u_inf_a, *, t
     e_mat = _blocked_jacobian(lambda t: r_flat(t, x0, u0), x0, struct_keys, _AERO_KEYS)
     a_mat = -_blocked_jacobian(lambda t: r_flat(x0, t, u0), x0, struct_keys, _AERO_KEYS)
     uf0 = us.ravel(u0)
-    b_mat = (-jax.jacfwd(lambda v: r_flat(x0, x0, us.unravel(v)))(uf0) if us.size
+    b_mat = (-_jacfwd_chunked(lambda v: r_flat(x0, x0, us.unravel(v)), uf0,
+                              min(_JVP_CHUNK, us.size)) if us.size
              else jnp.zeros((xs.size, 0)))
 
     def h_flat(x_f, u_f):
@@ -324,11 +351,12 @@ def equilibrium_residual(model, state_eq: CoupledState, dt, settings, u_inf_a, *
 
 
 def linearize_clamped_wing(model, u_inf, settings, *, alpha=0.0, panel_chord=None,
-                           q=None) -> DescriptorStateSpace:
+                           q=None, gust: bool = False) -> DescriptorStateSpace:
     """The linear model of a clamped wing at speed ``u_inf`` (m/s): equilibrium
     (:func:`coupled_equilibrium`, ``q`` to skip the static solve, e.g. the reference state at
     zero incidence) and :func:`linearize_coupled` with ``dt = panel_chord / u_inf`` (default:
-    the root chord over the chordwise panels, ``U dt`` = one panel). Jittable in ``u_inf``."""
+    the root chord over the chordwise panels, ``U dt`` = one panel); ``gust``: add the gust
+    inputs (:func:`linearize_coupled`). Jittable in ``u_inf``."""
     from ..coupled import freestream_a
 
     if panel_chord is None:
@@ -337,4 +365,5 @@ def linearize_clamped_wing(model, u_inf, settings, *, alpha=0.0, panel_chord=Non
     u_inf = jnp.asarray(u_inf, jnp.float64)
     dt = panel_chord / u_inf
     st = coupled_equilibrium(model, u_inf, alpha, dt, settings, q=q)
-    return linearize_coupled(model, st, dt, settings, freestream_a(u_inf, jnp.asarray(alpha)))
+    return linearize_coupled(model, st, dt, settings, freestream_a(u_inf, jnp.asarray(alpha)),
+                             gust=gust)

@@ -107,11 +107,26 @@ def bound_matrix_and_wake_wash(data: LatticeData, wake_vertices_a, wake_circulat
                             known_circulations=(flatten(wake_circulation),))
 
 
-def noncirculatory_wash(data: LatticeData, flow, t):
-    """``w`` (K,): (air velocity relative to A - lattice velocity) . normal at collocation."""
+def noncirculatory_wash(data: LatticeData, flow, t, panel_gust_a=None):
+    """``w`` (K,): (air velocity relative to A - lattice velocity) . normal at collocation.
+
+    ``panel_gust_a``: optional tuple of ``(M, N, 3)`` extra air velocities (m/s, A) at each
+    surface's collocation points (a gust given pointwise, e.g. the gust inputs of a linear
+    model), added to ``flow``."""
     pts, nrm = _flat_colloc(data)
     cv = jnp.concatenate([v.reshape(-1, 3) for v in data.collocation_velocity_a])
-    return jnp.sum((flow(pts, t) - cv) * nrm, axis=-1)
+    u = flow(pts, t)
+    if panel_gust_a is not None:
+        u = u + jnp.concatenate([g.reshape(-1, 3) for g in panel_gust_a])
+    return jnp.sum((u - cv) * nrm, axis=-1)
+
+
+def _edge_average(panel_values, axis):
+    """Values on the M + 1 (N + 1) panel edges along ``axis`` from the M (N) panels: the mean of
+    the two panels an interior edge joins, the one panel's value on the outer edges."""
+    v = jnp.moveaxis(panel_values, axis, 0)
+    inner = 0.5 * (v[:-1] + v[1:])
+    return jnp.moveaxis(jnp.concatenate([v[:1], inner, v[-1:]], axis=0), 0, axis)
 
 
 def wake_wash(data: LatticeData, wake_vertices_a, wake_circulation, core_radius,
@@ -138,12 +153,14 @@ def unflatten(data: LatticeData, flat):
 
 def loads_and_velocities(data: LatticeData, flow, t, rho, circulation, circulation_dot,
                          wake_circulation_row0, sources, source_circulations, extra_points,
-                         core_radius, moment_point_a, chunk_size=None):
+                         core_radius, moment_point_a, chunk_size=None, panel_gust_a=None):
     """Loads on the lattice and total velocity (air + induced) at ``extra_points`` (P, 3).
 
     ``sources``: the :class:`SegmentSystem` s of all bound and wake vortices, with their
     circulation vectors. One pass over all segments serves both the segment midpoints (loads)
     and the extra targets (free-wake vertices), so a free-wake step evaluates each source once.
+    ``panel_gust_a`` (see :func:`noncirculatory_wash`): the segments see the mean of the gust of
+    the panels they bound (not added at ``extra_points``).
     """
     segs, targets = [], []
     for g in data.geometry:
@@ -164,6 +181,10 @@ def loads_and_velocities(data: LatticeData, flow, t, rho, circulation, circulati
         k += ns
         v_chord = u[k:k + nc].reshape(chord_seg[0].shape) - 0.5 * (rv[:-1] + rv[1:])
         k += nc
+        if panel_gust_a is not None:
+            pg = panel_gust_a[len(forces)]
+            v_span = v_span + _edge_average(pg, 0)
+            v_chord = v_chord + _edge_average(pg, 1)
         s_span, s_chord = surface_segment_strengths(gam, gw0)
         f, p = panel_loads(rho, s_span, s_chord, span_seg, chord_seg, v_span, v_chord, gdot,
                            g.area, g.normal_a)

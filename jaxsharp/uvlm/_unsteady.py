@@ -120,7 +120,8 @@ def init_state(lattice, flow, dt, m_wake: int, *, lattice_velocity_a=None, t0=0.
 @jit_entry
 def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
               wake: WakeConvection = _PRESCRIBED, core_radius=1e-6, moment_point_a=None,
-              chunk_size: int | None = None, throw: bool = True, far_wake: bool = False):
+              chunk_size: int | None = None, throw: bool = True, far_wake: bool = False,
+              panel_gust_a=None):
     """One UVLM time step ``state(t) -> state(t + dt)`` and the loads at ``t + dt``.
 
     Args:
@@ -141,6 +142,10 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
         far_wake: static; the state's wake is closed (``init_state(far_wake_length=...)``):
             after convection the last row's downstream edge is put back at its previous
             distance beyond the row before it, along the reference wind ``u_inf_a - v_a``.
+        panel_gust_a: optional tuple of ``(M, N, 3)`` air velocities (m/s, A) at each surface's
+            collocation points at ``t + dt``, on top of ``flow`` (a gust known pointwise, e.g.
+            the gust inputs of the linear model): in the non-penetration condition, and at the
+            bound segments as the mean of the panels each bounds. It does not convect the wake.
     Returns: ``(new_state, UVLMLoads)``.
     """
     lattice = validate_lattice(lattice)
@@ -174,7 +179,7 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
 
     # 2. non-penetration
     a, w_wake = bound_matrix_and_wake_wash(data, new_wv, new_wg, core_radius, chunk_size)
-    rhs = -(noncirculatory_wash(data, flow, t1) + w_wake)
+    rhs = -(noncirculatory_wash(data, flow, t1, panel_gust_a) + w_wake)
     gam = unflatten(data, solve(a, rhs))
     if throw:
         gam = eqx.error_if(gam, ~jnp.all(jnp.isfinite(jnp.concatenate(
@@ -198,7 +203,7 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
     loads, u_extra = loads_and_velocities(data, flow, t1, rho, gam, gdot_loads,
                                           tuple(w[0] for w in new_wg), sources,
                                           (flatten(gam), flatten(new_wg)), extra, core_radius,
-                                          mp, chunk_size)
+                                          mp, chunk_size, panel_gust_a)
     wvel = _convection_velocity(wake, data, flow, t1, new_wv, u_extra, slices)
     wprev = tuple(jnp.concatenate([v[:1], u_old[:-1]], axis=0)
                   for v, u_old in zip(wvel, state.wake_velocity_a, strict=True))
