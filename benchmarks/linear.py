@@ -16,7 +16,16 @@ a 1000-step simulation dense (E LU-factored once, dense matvecs) versus matrix-f
 by ``jax.linearize``, E factored only on the beam states); and the machine's measured
 matmul rate as a baseline.
 
+Then (``--hale``, the default; ``--no-hale`` skips it) the full ``hale`` aircraft trimmed at
+30 m/s (32 wing, 8 tail, 4 fin, 10 fuselage elements, M = 4 chordwise panels; 10-chord frozen
+wake closed far downstream, strong coupling): states, compile and run time of the linearization
+(``linearize_trimmed_aircraft``), eigen-analysis by shift-invert Arnoldi (the 30 eigenvalues
+nearest s = 0: the flight modes) against the dense QZ of the reduced pencil (``--hale-dense``),
+and a 1000-step elevator-doublet response dense against matrix-free (tangent map of the coupled
+residual, E factored on the non-wake states only).
+
     .venv/bin/python benchmarks/linear.py [--elements 16] [--wake-rows 160] [--repeats 3]
+                                          [--no-hale] [--hale-dense]
 """
 
 from __future__ import annotations
@@ -87,6 +96,81 @@ def timed(fn, repeats):
     return statistics.median(t), out
 
 
+def hale_rows(repeats: int, steps: int, dense_eig: bool, mesh: dict | None = None):
+    """Rows of the full-``hale`` linearization benchmark (module docstring); ``mesh``: keyword
+    arguments of ``hale`` for a smaller aircraft (smoke runs)."""
+    from jaxsharp.cases import HALE_SPEED, hale
+    from jaxsharp.coupled import doublet, trim
+    from jaxsharp.linear._coupled import coupled_residual, coupled_state_vector
+
+    mesh = {} if mesh is None else mesh
+    model = hale(**mesh)
+    m_chord = mesh.get("m_chordwise", 4)
+    rows = []
+    t0 = time.perf_counter()
+    sol = trim(model, jnp.asarray(HALE_SPEED))
+    rows.append(("hale: trim (compile + run, once)", float("nan"), time.perf_counter() - t0))
+    m_wake = 10 * m_chord
+
+    def lin():
+        return jl.linearize_trimmed_aircraft(model, HALE_SPEED, m_wake=m_wake, trim_solution=sol,
+                                             check_equilibrium=False)
+
+    t0 = time.perf_counter()
+    al = jax.block_until_ready(lin())
+    first = time.perf_counter() - t0
+    t_run, al = timed(lin, repeats)
+    ss = al.system
+    rows.append((f"hale: linearize ({ss.n_states} states)", first - t_run, t_run))
+
+    t_si, eg_si = timed(lambda: jl.aircraft_stability(al, n_modes=30), repeats)
+    rows.append(("hale: eigen, shift-invert, 30 modes near 0", float("nan"), t_si))
+    agree = float("nan")
+    if dense_eig:
+        t_d, eg = timed(lambda: jl.aircraft_stability(al), 1)
+        rows.append(("hale: eigen, dense QZ of reduced pencil (1 run)", float("nan"), t_d))
+        s_all = np.asarray(eg.s)
+        near = [s_all[np.argmin(np.abs(s_all - s))] for s in np.asarray(eg_si.s)]
+        agree = float(np.max(np.abs(np.asarray(near) - np.asarray(eg_si.s))
+                             / np.maximum(np.abs(eg_si.s), 1.0)))
+
+    dt = float(al.dt)
+    t = dt * (jnp.arange(steps) + 1)
+    us = jnp.zeros((steps, ss.n_inputs)).at[:, ss.inputs.index("controls[elevator]")].set(
+        doublet(t, np.deg2rad(0.1), 0.5, 1.0))
+    sim_dense = eqx.filter_jit(lambda s, u: s.simulate(None, u))
+    t0 = time.perf_counter()
+    jax.block_until_ready(sim_dense(ss, us))
+    first = time.perf_counter() - t0
+    t_ds, r_dense = timed(lambda: sim_dense(ss, us), repeats)
+    rows.append((f"hale: simulate {steps} steps, dense", first - t_ds, t_ds))
+
+    from jaxsharp.beam import Newmark
+    from jaxsharp.coupled import CoupledSettings
+    from jaxsharp.uvlm import FrozenWake
+
+    settings = CoupledSettings(Newmark(free_flying=True, reference_node=model.reference_node),
+                               wake=FrozenWake(), m_wake=m_wake, n_subiterations=1)
+    res = coupled_residual(model, al.state, al.dt, settings, jnp.zeros(3))
+    x0 = coupled_state_vector(model, al.state)
+    u0 = ss.inputs.unravel(ss.u_op)
+    from jaxsharp.linear._coupled import _default_outputs, _state_names
+
+    tan = jl.tangent(res, None, x0, u0, dt=al.dt, outputs=_default_outputs(model, al.state),
+                     state_names=_state_names(model, x0), input_names=ss.inputs.names)
+
+    def sim_mf():
+        return tan.simulate(None, us, identity_states="gamma_wake*")
+
+    t0 = time.perf_counter()
+    jax.block_until_ready(sim_mf())
+    first = time.perf_counter() - t0
+    t_mf, r_mf = timed(sim_mf, repeats)
+    rows.append((f"hale: simulate {steps} steps, matrix-free", first - t_mf, t_mf))
+    diff = float(jnp.max(jnp.abs(r_mf.x - r_dense.x)) / jnp.max(jnp.abs(r_dense.x)))
+    return rows, {"shift-invert vs dense (hale)": agree, "dense vs matrix-free (hale)": diff}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--elements", type=int, default=16)
@@ -94,6 +178,11 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--skip-dense-eig", action="store_true")
+    ap.add_argument("--hale", action=argparse.BooleanOptionalAction, default=True)
+    ap.add_argument("--hale-dense", action="store_true",
+                    help="also the dense QZ of the full hale (minutes)")
+    ap.add_argument("--hale-small", action="store_true",
+                    help="a small hale (8 wing elements, M = 1) instead of the full one (smoke)")
     args = ap.parse_args()
 
     model, x0, u0, dt, residual, outputs = build(args.elements, args.wake_rows)
@@ -164,6 +253,20 @@ def main():
     print(f"dense vs matrix-free response, max rel. difference:     {diff:.2e}")
     print(f"baseline: numpy 1000x1000 matmul {gflops:.1f} GFLOP/s "
           f"(dense step = 2 n^2 = {2 * n * n / 1e6:.1f} MFLOP matvec+solve each)")
+
+    if args.hale:
+        small = {"n_wing": 8, "n_tail": 2, "n_fin": 1, "n_fuselage": 2, "m_chordwise": 1}
+        h_rows, checks = hale_rows(max(1, min(args.repeats, 2)), args.steps, args.hale_dense,
+                                   small if args.hale_small else None)
+        print(f"\n{'small' if args.hale_small else 'full'} hale aircraft (targets: "
+              "linearization < 2 s, eigen-analysis < 10 s, compile < 60 s; an established "
+              "hand-linearized code: 1-7 s assembly, 11-54 s eigen-analysis)")
+        print(f"{'step':<52} {'compile (s)':>12} {'run (s)':>10}")
+        for name, c, r in h_rows:
+            cs = "" if np.isnan(c) else f"{c:12.2f}"
+            print(f"{name:<52} {cs:>12} {r:10.3f}")
+        for k, v in checks.items():
+            print(f"{k}, max rel. difference: {v:.2e}")
 
 
 if __name__ == "__main__":
