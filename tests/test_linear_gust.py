@@ -41,7 +41,8 @@ def _gust():
 def case():
     model = patil_wing(n_elements=4, m_chordwise=M_CHORD)
     q0 = reference_state(model.beam)
-    ss = eqx.filter_jit(lambda m, u: jl.linearize_clamped_wing(m, u, SETTINGS, q=q0, gust=True)
+    ss = eqx.filter_jit(lambda m, u: jl.linearize_clamped_wing(m, u, SETTINGS, q=q0, gust=True,
+                                                                   internal_loads=True)
                         )(model, jnp.asarray(U))
     dt = 1.0 / M_CHORD / U
     s0 = coupled_initial_state(model, dt, SETTINGS, q=q0, u_inf_a=freestream_a(U, 0.0))
@@ -110,3 +111,18 @@ def test_uniform_updraft_equals_incidence(case):
     tip_static = float(st.q[-1, 2] - ref[-1, 2])
     print(f"uniform updraft tip deflection: linear {tip_lin:.6e} m, static {tip_static:.6e} m")
     np.testing.assert_allclose(tip_lin, tip_static, rtol=1e-4)
+    # the internal load distribution (element forces and moments, outputs internal_loads_b)
+    # against stiffness @ strain of the static solution: bending moment and shear per element
+    from jaxsharp.beam import element_strains
+
+    idx = ss.outputs.indices("internal_loads_b*")
+    loads_lin = (np.asarray(ss.C)[idx] @ x).reshape(-1, 6)
+    loads_static = np.asarray(jnp.einsum("eij,ej->ei", model.beam.stiffness,
+                                         element_strains(model.beam, st.q)))
+    bending = np.abs(loads_static[:, 4]).max()
+    print(f"root bending moment {loads_static[0, 4]:.4e} N m")
+    assert bending > 0.0
+    np.testing.assert_allclose(loads_lin[:, 4], loads_static[:, 4], rtol=1e-4,
+                               atol=1e-6 * bending)
+    np.testing.assert_allclose(loads_lin[:, 2], loads_static[:, 2], rtol=1e-4,
+                               atol=1e-6 * np.abs(loads_static[:, 2]).max())

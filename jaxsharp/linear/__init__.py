@@ -17,6 +17,7 @@ from ._aircraft import aircraft_stability as aircraft_stability
 from ._aircraft import kinetic_energy_scales as kinetic_energy_scales
 from ._aircraft import linearize_trimmed_aircraft as linearize_trimmed_aircraft
 from ._coupled import coupled_equilibrium as coupled_equilibrium
+from ._coupled import coupled_outputs as coupled_outputs
 from ._coupled import coupled_residual as coupled_residual
 from ._coupled import coupled_state_vector as coupled_state_vector
 from ._coupled import equilibrium_residual as equilibrium_residual

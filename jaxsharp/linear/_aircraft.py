@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._coupled import _free_nodes, equilibrium_residual, linearize_coupled
+from ._coupled import _free_nodes, coupled_outputs, equilibrium_residual, linearize_coupled
 from ._eigen import Eigen, FlightModeGroups, eigen, flight_mode_labels
 from ._statespace import DescriptorStateSpace
 
@@ -89,12 +89,14 @@ def kinetic_energy_scales(model, system: DescriptorStateSpace, state) -> Float[A
 
 
 @eqx.filter_jit
-def _linearize_at_trim(model, trim_solution, u_inf, dt, settings, check_equilibrium, gust):
+def _linearize_at_trim(model, trim_solution, u_inf, dt, settings, check_equilibrium, gust,
+                       internal_loads):
     from ..coupled import trimmed_initial_state
 
     state = trimmed_initial_state(model, trim_solution, dt, settings, u_inf)
     thrust = trim_solution.thrust * jnp.ones(model.n_thrust)
-    ss = linearize_coupled(model, state, dt, settings, jnp.zeros(3), thrust=thrust, gust=gust)
+    ss = linearize_coupled(model, state, dt, settings, jnp.zeros(3), thrust=thrust, gust=gust,
+                           outputs=coupled_outputs(model, state, internal_loads=internal_loads))
     if check_equilibrium:
         res = jnp.stack(equilibrium_residual(model, state, dt, settings, jnp.zeros(3),
                                              thrust=thrust))
@@ -105,8 +107,8 @@ def _linearize_at_trim(model, trim_solution, u_inf, dt, settings, check_equilibr
 
 def linearize_trimmed_aircraft(model, u_inf, *, m_wake: int, dt=None, trim_solution=None,
                                numerical_damping=0.0, n_subiterations: int = 1,
-                               check_equilibrium: bool = True, gust: bool = False
-                               ) -> AircraftLinearization:
+                               check_equilibrium: bool = True, gust: bool = False,
+                               internal_loads: bool = False) -> AircraftLinearization:
     """Trim a free-flying ``model`` at ``u_inf`` (m/s) and linearize its coupled step there.
 
     - ``m_wake`` (static): frozen wake rows (wake length ``m_wake u_inf dt``; the last row is
@@ -125,7 +127,9 @@ def linearize_trimmed_aircraft(model, u_inf, *, m_wake: int, dt=None, trim_solut
     - ``check_equilibrium`` (static): also take one nonlinear step from the operating point
       (``equilibrium_residual``; NaN when off), which compiles the nonlinear coupled step too.
     - ``gust`` (static): add the gust inputs (air velocity in G at every collocation point,
-      :func:`linearize_coupled`; sequences for a field from :func:`~jaxsharp.linear.gust_inputs`).
+      :func:`linearize_coupled`; sequences for a field from :func:`~jaxsharp.linear.gust_inputs`);
+      ``internal_loads`` (static): add every element's internal loads to the outputs
+      (:func:`~jaxsharp.linear.coupled_outputs`).
 
     Frozen wake (:class:`~jaxsharp.uvlm.FrozenWake`). One compiled program per mesh, ``m_wake``
     and coupling; ``u_inf``, ``dt``, ``numerical_damping`` and the model's arrays are traced.
@@ -145,7 +149,8 @@ def linearize_trimmed_aircraft(model, u_inf, *, m_wake: int, dt=None, trim_solut
     settings = CoupledSettings(newmark, wake=FrozenWake(), m_wake=int(m_wake),
                                n_subiterations=n_subiterations)
     ss, state, res, scales = _linearize_at_trim(model, trim_solution, u_inf, dt, settings,
-                                                bool(check_equilibrium), bool(gust))
+                                                bool(check_equilibrium), bool(gust),
+                                                bool(internal_loads))
     return AircraftLinearization(ss, trim_solution, state, u_inf, dt, res, scales)
 
 

@@ -56,7 +56,7 @@ from ._statespace import DescriptorStateSpace
 
 __all__ = ["linearize_coupled", "coupled_residual", "coupled_state_vector",
            "coupled_equilibrium", "linearize_clamped_wing", "equilibrium_residual",
-           "gust_input_names"]
+           "gust_input_names", "coupled_outputs"]
 
 
 def _free_nodes(model) -> np.ndarray:
@@ -125,22 +125,34 @@ def _state_names(model, x: dict) -> list[str]:
     return out
 
 
-def _default_outputs(model, state_eq):
+def coupled_outputs(model, state_eq: CoupledState, *, internal_loads: bool = False):
+    """The outputs function ``h(x, u)`` of :func:`linearize_coupled` on the linear state pytree:
+    ``tip_deflection`` (m, z of the tip node above its reference), ``tip_twist`` (rad),
+    ``root_bending_moment`` (N m, about y_b of the root element); in free flight ``v_a`` (m/s),
+    ``w_a`` (rad/s; pitch rate ``w_a[1]``), ``euler`` (rad). ``internal_loads``: also
+    ``internal_loads_b`` (n_elements, 6), every element's internal forces (N) and moments
+    (N m) in its B frame, ``stiffness @ strain`` (the load distribution of a gust-loads
+    envelope)."""
     tip, root_element = _monitor(model)
     free = _free_nodes(model)
     ref = reference_state(model.beam)
 
     def outputs(x, u):
         q = state_eq.beam.q.at[free].set(x["q"])
-        strain = element_strains(model.beam, q)[root_element]
-        moment = (model.beam.stiffness[root_element] @ strain)[3:]
+        strains = element_strains(model.beam, q)
+        loads_b = jnp.einsum("eij,ej->ei", model.beam.stiffness, strains)
         y = {"tip_deflection": q[tip, 2] - ref[tip, 2], "tip_twist": q[tip, 4],
-             "root_bending_moment": moment[1]}
+             "root_bending_moment": loads_b[root_element, 4]}
+        if internal_loads:
+            y["internal_loads_b"] = loads_b
         if model.free_flying:
             y.update({"v_a": x["v_a"], "w_a": x["w_a"], "euler": x["euler"]})
         return y
 
     return outputs
+
+
+_default_outputs = coupled_outputs
 
 
 _JVP_CHUNK = 48  # tangent columns per batch: bounds memory (wake-wash tangents ~ T x S x chunk)
@@ -265,8 +277,10 @@ def linearize_coupled(model, state_eq: CoupledState, dt, settings, u_inf_a, *, t
     - ``dt`` (s), ``settings`` (:class:`~jaxsharp.coupled.CoupledSettings`, normally with
       ``wake=FrozenWake()``: the wake geometry is not a state and stays at ``state_eq``'s),
       ``u_inf_a`` (3,) m/s free stream in A; ``thrust`` (p,) N operating thrust (default 0).
-    - ``outputs(x, u)``: outputs on the state pytree (default: ``tip_deflection`` m,
-      ``tip_twist`` rad, ``root_bending_moment`` N m).
+    - ``outputs(x, u)``: outputs on the state pytree (default :func:`coupled_outputs`:
+      ``tip_deflection`` m, ``tip_twist`` rad, ``root_bending_moment`` N m, and the rigid-body
+      velocities and attitude in free flight; ``coupled_outputs(..., internal_loads=True)``
+      adds every element's internal loads).
     - ``gust`` (static): add the gust inputs, the air velocity (m/s, in G, three components) at
       every collocation point at ``t + dt`` (names :func:`gust_input_names`; the sequence for a
       gust field from :func:`~jaxsharp.linear.gust_inputs`). They enter the non-penetration
@@ -351,12 +365,14 @@ def equilibrium_residual(model, state_eq: CoupledState, dt, settings, u_inf_a, *
 
 
 def linearize_clamped_wing(model, u_inf, settings, *, alpha=0.0, panel_chord=None,
-                           q=None, gust: bool = False) -> DescriptorStateSpace:
+                           q=None, gust: bool = False, internal_loads: bool = False
+                           ) -> DescriptorStateSpace:
     """The linear model of a clamped wing at speed ``u_inf`` (m/s): equilibrium
     (:func:`coupled_equilibrium`, ``q`` to skip the static solve, e.g. the reference state at
     zero incidence) and :func:`linearize_coupled` with ``dt = panel_chord / u_inf`` (default:
     the root chord over the chordwise panels, ``U dt`` = one panel); ``gust``: add the gust
-    inputs (:func:`linearize_coupled`). Jittable in ``u_inf``."""
+    inputs (:func:`linearize_coupled`); ``internal_loads``: every element's internal loads
+    among the outputs (:func:`coupled_outputs`). Jittable in ``u_inf``."""
     from ..coupled import freestream_a
 
     if panel_chord is None:
@@ -366,4 +382,5 @@ def linearize_clamped_wing(model, u_inf, settings, *, alpha=0.0, panel_chord=Non
     dt = panel_chord / u_inf
     st = coupled_equilibrium(model, u_inf, alpha, dt, settings, q=q)
     return linearize_coupled(model, st, dt, settings, freestream_a(u_inf, jnp.asarray(alpha)),
-                             gust=gust)
+                             gust=gust,
+                             outputs=coupled_outputs(model, st, internal_loads=internal_loads))
