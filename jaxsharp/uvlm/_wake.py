@@ -44,7 +44,15 @@ class FreeWake(WakeConvection):
 
 class FrozenWake(WakeConvection):
     """Wake vertex positions held fixed (frozen aerodynamic geometry for linearisation); only the
-    circulations convect row by row."""
+    circulations convect row by row.
+
+    Meant for linearisation about a steady state. In a nonlinear march of a lifting surface
+    that deforms or moves, the trailing edge leaves the frozen first wake row: a bound vortex
+    and a wake vortex of finite strength a small distance apart, within the vortex core, make
+    the loads ill-conditioned (measured: a twist response off by 70 % on the Patil wing at
+    2 deg; NaN on the free-flying aircraft). The linear model itself does not see this (the
+    derivative of that interaction is zero where the two coincide), and matches the attached
+    wake. Use the prescribed or free wake for nonlinear marches."""
 
 
 def shift_rows(new_row0, rows):
