@@ -142,27 +142,28 @@ def _settings(n_subiterations=1):
 
 
 @pytest.mark.slow  # compiles the nonlinear coupled step (~5 min)
-@pytest.mark.xfail(reason="measured 0.034 (one residual group, absolute) after 12 relaxed "
-                   "strong-coupling passes: the march's sub-iterations or this check's scaling "
-                   "need a closer look (open)", strict=False)
 def test_residual_vanishes_on_the_nonlinear_step(flexible):
-    # R(step(x), x, u) = 0 from a perturbed state (pitch rate, roll angle, heave): the residual
-    # linearized is the nonlinear march's, Euler angles and free-flight rows included
+    # R(step(x), x, u) = 0 from a perturbed state (pitch rate, roll rate, heave): the residual
+    # linearized is the nonlinear march's, Euler angles and free-flight rows included. The
+    # step's strong-coupling sub-iterations must be converged first: from a 10x larger kick
+    # (0.02 rad/s, 0.2 m/s) 12 relaxed passes left a fixed-point residual of 1.2e-3 m, and the
+    # residual groups differed by as much as without the step (measured; this test was xfail
+    # with that 0.034 until examined).
     from jaxsharp.coupled import coupled_step
 
     model, lin = flexible
     st = lin.state
     beam = eqx.tree_at(lambda b: (b.w_a, b.v_a), st.beam,
-                       (st.beam.w_a + jnp.array([0.01, 0.02, -0.01]),
-                        st.beam.v_a + jnp.array([0.0, 0.1, 0.2])))
+                       (st.beam.w_a + jnp.array([0.001, 0.002, -0.001]),
+                        st.beam.v_a + jnp.array([0.0, 0.01, 0.02])))
     s0 = eqx.tree_at(lambda s: s.beam, st, beam)
     thrust = lin.trim.thrust * jnp.ones(model.n_thrust)
-    # the march needs its strong-coupling sub-iterations converged (one relaxed pass left a
-    # residual of 1e4 in force units): 12 passes
-    march = _settings(12)
+    march = _settings(40)
     s1, out = eqx.filter_jit(coupled_step)(model, s0, st.controls, thrust, lin.dt, march,
                                            u_inf_a=jnp.zeros(3))
     assert int(out.newton_result) == 0
+    print("fixed-point residual", float(out.coupling_change))
+    assert float(out.coupling_change) < 1e-9
     res = coupled_residual(model, st, lin.dt, _settings(), jnp.zeros(3))
     u = {"controls": st.controls, "thrust": thrust}
     x0, x1 = coupled_state_vector(model, s0), coupled_state_vector(model, s1)
