@@ -154,14 +154,17 @@ def _solve_host(system_fn, speed_guess, s_guess, tol, max_iter, params):
         if s_cur is None:
             eg = eigen(sys)
             cand = np.asarray(eg.s)
-            # complex, and not neutral to round-off: undamped structural modes (in-plane
-            # modes of a flat wing, unresolved modes of average-acceleration Newmark) sit on
-            # the axis at every speed and are no flutter branch
-            cand = cand[(np.abs(cand.imag) > 1e-9)
-                        & (np.abs(cand.real) > 1e-8 * np.maximum(np.abs(cand), 1.0))]
-            if cand.size == 0:
-                raise ValueError("flutter_speed: no damped complex eigenvalue at the guess "
-                                 f"speed {speed} m/s; pass s_guess.")
+            cand = cand[np.abs(cand.imag) > 1e-9]
+            # branches whose damping does not move with speed (undamped structural modes: the
+            # in-plane modes of a flat wing, average-acceleration Newmark's unresolved modes)
+            # sit on the axis at every speed and are no flutter branch
+            other = np.asarray(eigen(system_fn(jnp.asarray(speed * (1.0 + 1e-3)), params)).s)
+            near = other[np.argmin(np.abs(cand[:, None] - other[None, :]), axis=1)]
+            moving = np.abs(near.real - cand.real) > 1e-9 * np.maximum(np.abs(cand), 1.0)
+            if not np.any(moving):
+                raise ValueError("flutter_speed: no complex eigenvalue whose damping changes "
+                                 f"with speed at {speed} m/s; pass s_guess.")
+            cand = cand[moving]
             s_cur = complex(cand[np.argmin(np.abs(cand.real))])
             if s_cur.imag < 0:
                 s_cur = s_cur.conjugate()
@@ -189,8 +192,8 @@ def flutter_speed(system_fn: Callable, params, speed_guess: float, *,
                   max_iter: int = 30) -> FlutterPoint:
     """Flutter point of ``system_fn(speed, params)`` near ``speed_guess`` (m/s), for the
     eigenvalue branch nearest ``s_guess`` (1/s; default: the complex eigenvalue closest to the
-    imaginary axis at the guess, neutral ones excluded), e.g. ``1j * flutter_frequency_rad_s``
-    of :func:`find_crossings` of a sweep.
+    imaginary axis at the guess among those whose damping changes with speed), e.g.
+    ``1j * flutter_frequency_rad_s`` of :func:`find_crossings` of a sweep.
 
     Differentiable in ``params`` (a pytree of arrays) with ``jax.jvp``/``jax.grad``/``jacfwd``
     by the implicit function theorem (module docstring); also under ``jit`` (the Newton
