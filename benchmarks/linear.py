@@ -96,6 +96,13 @@ def timed(fn, repeats):
     return statistics.median(t), out
 
 
+def _add(rows, row):
+    """Append a table row and print it at once (a long run keeps what it measured)."""
+    rows.append(row)
+    name, c, r = row
+    print(f"  {name}: compile {c:.2f} s, run {r:.3f} s", flush=True)
+
+
 def hale_rows(repeats: int, steps: int, dense_eig: bool, mesh: dict | None = None):
     """Rows of the full-``hale`` linearization benchmark (module docstring); ``mesh``: keyword
     arguments of ``hale`` for a smaller aircraft (smoke runs)."""
@@ -109,7 +116,7 @@ def hale_rows(repeats: int, steps: int, dense_eig: bool, mesh: dict | None = Non
     rows = []
     t0 = time.perf_counter()
     sol = trim(model, jnp.asarray(HALE_SPEED))
-    rows.append(("hale: trim (compile + run, once)", float("nan"), time.perf_counter() - t0))
+    _add(rows, ("hale: trim (compile + run, once)", float("nan"), time.perf_counter() - t0))
     m_wake = 10 * m_chord
 
     def lin():
@@ -121,19 +128,10 @@ def hale_rows(repeats: int, steps: int, dense_eig: bool, mesh: dict | None = Non
     first = time.perf_counter() - t0
     t_run, al = timed(lin, repeats)
     ss = al.system
-    rows.append((f"hale: linearize ({ss.n_states} states)", first - t_run, t_run))
+    _add(rows, (f"hale: linearize ({ss.n_states} states)", first - t_run, t_run))
 
     t_si, eg_si = timed(lambda: jl.aircraft_stability(al, n_modes=30), repeats)
-    rows.append(("hale: eigen, shift-invert, 30 modes near 0", float("nan"), t_si))
-    agree = float("nan")
-    if dense_eig:
-        t_d, eg = timed(lambda: jl.aircraft_stability(al), 1)
-        rows.append(("hale: eigen, dense QZ of reduced pencil (1 run)", float("nan"), t_d))
-        s_all = np.asarray(eg.s)
-        near = [s_all[np.argmin(np.abs(s_all - s))] for s in np.asarray(eg_si.s)]
-        agree = float(np.max(np.abs(np.asarray(near) - np.asarray(eg_si.s))
-                             / np.maximum(np.abs(eg_si.s), 1.0)))
-
+    _add(rows, ("hale: eigen, shift-invert, 30 modes near 0", float("nan"), t_si))
     dt = float(al.dt)
     t = dt * (jnp.arange(steps) + 1)
     us = jnp.zeros((steps, ss.n_inputs)).at[:, ss.inputs.index("controls[elevator]")].set(
@@ -143,7 +141,7 @@ def hale_rows(repeats: int, steps: int, dense_eig: bool, mesh: dict | None = Non
     jax.block_until_ready(sim_dense(ss, us))
     first = time.perf_counter() - t0
     t_ds, r_dense = timed(lambda: sim_dense(ss, us), repeats)
-    rows.append((f"hale: simulate {steps} steps, dense", first - t_ds, t_ds))
+    _add(rows, (f"hale: simulate {steps} steps, dense", first - t_ds, t_ds))
 
     from jaxsharp.beam import Newmark
     from jaxsharp.coupled import CoupledSettings
@@ -166,8 +164,18 @@ def hale_rows(repeats: int, steps: int, dense_eig: bool, mesh: dict | None = Non
     jax.block_until_ready(sim_mf())
     first = time.perf_counter() - t0
     t_mf, r_mf = timed(sim_mf, repeats)
-    rows.append((f"hale: simulate {steps} steps, matrix-free", first - t_mf, t_mf))
+    _add(rows, (f"hale: simulate {steps} steps, matrix-free", first - t_mf, t_mf))
     diff = float(jnp.max(jnp.abs(r_mf.x - r_dense.x)) / jnp.max(jnp.abs(r_dense.x)))
+    print(f"  dense vs matrix-free response, max rel. difference {diff:.2e}", flush=True)
+    agree = float("nan")
+    if dense_eig:
+        t_d, eg = timed(lambda: jl.aircraft_stability(al), 1)
+        _add(rows, ("hale: eigen, dense QZ of reduced pencil (1 run)", float("nan"), t_d))
+        s_all = np.asarray(eg.s)
+        near = [s_all[np.argmin(np.abs(s_all - s))] for s in np.asarray(eg_si.s)]
+        agree = float(np.max(np.abs(np.asarray(near) - np.asarray(eg_si.s))
+                             / np.maximum(np.abs(eg_si.s), 1.0)))
+
     return rows, {"shift-invert vs dense (hale)": agree, "dense vs matrix-free (hale)": diff}
 
 
@@ -181,10 +189,14 @@ def main():
     ap.add_argument("--hale", action=argparse.BooleanOptionalAction, default=True)
     ap.add_argument("--hale-dense", action="store_true",
                     help="also the dense QZ of the full hale (minutes)")
+    ap.add_argument("--only-hale", action="store_true", help="skip the synthetic system")
     ap.add_argument("--hale-small", action="store_true",
                     help="a small hale (8 wing elements, M = 1) instead of the full one (smoke)")
     args = ap.parse_args()
 
+    if args.only_hale:
+        _print_hale(args)
+        return
     model, x0, u0, dt, residual, outputs = build(args.elements, args.wake_rows)
     rows = []
 
@@ -255,18 +267,23 @@ def main():
           f"(dense step = 2 n^2 = {2 * n * n / 1e6:.1f} MFLOP matvec+solve each)")
 
     if args.hale:
-        small = {"n_wing": 8, "n_tail": 2, "n_fin": 1, "n_fuselage": 2, "m_chordwise": 1}
-        h_rows, checks = hale_rows(max(1, min(args.repeats, 2)), args.steps, args.hale_dense,
-                                   small if args.hale_small else None)
-        print(f"\n{'small' if args.hale_small else 'full'} hale aircraft (targets: "
-              "linearization < 2 s, eigen-analysis < 10 s, compile < 60 s; an established "
-              "hand-linearized code: 1-7 s assembly, 11-54 s eigen-analysis)")
-        print(f"{'step':<52} {'compile (s)':>12} {'run (s)':>10}")
-        for name, c, r in h_rows:
-            cs = "" if np.isnan(c) else f"{c:12.2f}"
-            print(f"{name:<52} {cs:>12} {r:10.3f}")
-        for k, v in checks.items():
-            print(f"{k}, max rel. difference: {v:.2e}")
+        _print_hale(args)
+
+
+def _print_hale(args):
+    """The full (or ``--hale-small``) hale rows, printed as a table."""
+    small = {"n_wing": 8, "n_tail": 2, "n_fin": 1, "n_fuselage": 2, "m_chordwise": 1}
+    h_rows, checks = hale_rows(max(1, min(args.repeats, 2)), args.steps, args.hale_dense,
+                               small if args.hale_small else None)
+    print(f"\n{'small' if args.hale_small else 'full'} hale aircraft (targets: "
+          "linearization < 2 s, eigen-analysis < 10 s, compile < 60 s; an established "
+          "hand-linearized code: 1-7 s assembly, 11-54 s eigen-analysis)")
+    print(f"{'step':<52} {'compile (s)':>12} {'run (s)':>10}")
+    for name, c, r in h_rows:
+        cs = "" if np.isnan(c) else f"{c:12.2f}"
+        print(f"{name:<52} {cs:>12} {r:10.3f}")
+    for k, v in checks.items():
+        print(f"{k}, max rel. difference: {v:.2e}")
 
 
 if __name__ == "__main__":

@@ -204,6 +204,9 @@ class TangentSystem(eqx.Module):
         return _simulate_tangent(self, x0, us, lx.LU() if solver is None else solver, idx)
 
 
+_E_CHUNK = 48  # tangent columns of E per batch (bounds memory, as the coupled linearization)
+
+
 @eqx.filter_jit
 def _simulate_tangent(sys: TangentSystem, x0, us, solver, identity) -> LinearResponse:
     us = jnp.asarray(us)
@@ -217,8 +220,15 @@ def _simulate_tangent(sys: TangentSystem, x0, us, solver, identity) -> LinearRes
     elif identity:
         ident = np.asarray(identity, int)
         rest = np.setdiff1d(np.arange(sys.n_states), ident)
-        basis = jnp.zeros((len(rest), sys.n_states)).at[np.arange(len(rest)), rest].set(1.0)
-        e_rr = jax.vmap(e_mv)(basis)[:, rest].T  # columns E[rest, j] for j in rest
+        # columns E[rest, j] for j in rest, _E_CHUNK jvps at a time (one vmap over a thousand
+        # structural columns of the coupled UVLM step asked for 114 GB)
+        n_rest, chunk = len(rest), min(_E_CHUNK, len(rest))
+        n_chunks = -(-n_rest // chunk)
+        cols = np.concatenate([rest, np.full(n_chunks * chunk - n_rest, rest[0])])
+        basis = jnp.zeros((n_chunks * chunk, sys.n_states)).at[
+            np.arange(n_chunks * chunk), cols].set(1.0).reshape(n_chunks, chunk, sys.n_states)
+        e_cols = jax.lax.map(jax.vmap(e_mv), basis).reshape(n_chunks * chunk, sys.n_states)
+        e_rr = e_cols[:n_rest][:, rest].T
         lu = jsl.lu_factor(e_rr)
 
         def solve(b):
