@@ -152,9 +152,9 @@ def hale_rows(repeats: int, steps: int, dense_eig: bool, mesh: dict | None = Non
     res = coupled_residual(model, al.state, al.dt, settings, jnp.zeros(3))
     x0 = coupled_state_vector(model, al.state)
     u0 = ss.inputs.unravel(ss.u_op)
-    from jaxsharp.linear._coupled import _default_outputs, _state_names
+    from jaxsharp.linear._coupled import _state_names
 
-    tan = jl.tangent(res, None, x0, u0, dt=al.dt, outputs=_default_outputs(model, al.state),
+    tan = jl.tangent(res, None, x0, u0, dt=al.dt, outputs=jl.coupled_outputs(model, al.state),
                      state_names=_state_names(model, x0), input_names=ss.inputs.names)
 
     def sim_mf():

@@ -152,8 +152,6 @@ def coupled_outputs(model, state_eq: CoupledState, *, internal_loads: bool = Fal
     return outputs
 
 
-_default_outputs = coupled_outputs
-
 
 _JVP_CHUNK = 48  # tangent columns per batch: bounds memory (wake-wash tangents ~ T x S x chunk)
 
@@ -300,7 +298,7 @@ def linearize_coupled(model, state_eq: CoupledState, dt, settings, u_inf_a, *, t
     u0 = {"controls": state_eq.controls, "thrust": thrust0}
     if gust:
         u0["gust"] = _zero_gust(model)
-    h = _default_outputs(model, state_eq) if outputs is None else outputs
+    h = coupled_outputs(model, state_eq) if outputs is None else outputs
     names = _state_names(model, x0)
     input_names = ([f"controls[{n}]" for n in model.control_names]  # sorted keys: controls,
                    + (gust_input_names(model) if gust else [])      # gust, thrust
