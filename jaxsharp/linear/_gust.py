@@ -22,8 +22,8 @@ __all__ = ["collocation_points_g", "gust_inputs"]
 def collocation_points_g(model, state) -> dict:
     """Collocation points (m, G) of ``model``'s lattice at coupled ``state``: a dict over
     surfaces (the keys of the gust inputs) of ``(M, N, 3)`` arrays."""
+    from ..coupled._dynamics import _flow
     from ..coupled._model import lattice
-    from ..rotation import quat_to_dcm
     from ..uvlm._system import lattice_data
     from ..uvlm._unsteady import validate_lattice, validate_velocities
 
@@ -31,11 +31,9 @@ def collocation_points_g(model, state) -> dict:
     lat, vel = lattice(model, b.q, b.q_dot, state.controls)
     lat = validate_lattice(lat)
     data = lattice_data(lat, validate_velocities(lat, vel))
-    c_ga = quat_to_dcm(b.quat_ga) if model.free_flying else jnp.eye(3)
-    origin = b.position_g if model.free_flying else jnp.zeros(3)
-    return {k: origin + g.collocation_a @ c_ga.T
+    flow = _flow(model, b, jnp.zeros(3), None)  # the attitude and origin of A in G
+    return {k: flow.origin_g + g.collocation_a @ flow.c_ga.T
             for k, g in zip(_surface_keys(model), data.geometry, strict=True)}
-
 
 def gust_inputs(system, model, state, field, n_steps: int) -> Float[Array, "N m"]:
     """Input sequence ``(n_steps, system.n_inputs)`` of a gust ``field`` for ``system`` (a
@@ -58,13 +56,10 @@ def gust_inputs(system, model, state, field, n_steps: int) -> Float[Array, "N m"
     pts = collocation_points_g(model, state)
     keys = sorted(pts)  # the gust inputs' (sorted-key) order
     flat = jnp.concatenate([pts[k].reshape(-1, 3) for k in keys])  # (K, 3)
-    b = state.beam
-    if model.free_flying:
-        from ..rotation import quat_to_dcm
+    from ..coupled._dynamics import _flow
 
-        v_g = quat_to_dcm(b.quat_ga) @ b.v_a
-    else:
-        v_g = jnp.zeros(3)
+    flow = _flow(model, state.beam, jnp.zeros(3), None)
+    v_g = flow.c_ga @ flow.v_a  # reference flight velocity in G (zero for a clamped model)
     t0 = state.aero.time
     dt = system.dt
 
