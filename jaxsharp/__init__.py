@@ -25,6 +25,7 @@ from . import cases as cases  # noqa: E402
 from . import control as control  # noqa: E402
 from . import conventions as conventions  # noqa: E402
 from . import coupled as coupled  # noqa: E402
+from . import design as design  # noqa: E402
 from . import encounter as encounter  # noqa: E402
 from . import gust as gust  # noqa: E402
 from . import linear as linear  # noqa: E402

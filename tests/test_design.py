@@ -1,0 +1,267 @@
+"""Structural design (issue 13): the box-spar sizing law against closed forms and a direct
+integration of the walls, the design -> model map (baseline == the hale case, no recompile for a
+new design), input validation, and every response's gradient against central differences.
+
+Default tests use the small aircraft mesh the other tests use (``hale(n_wing=8, n_tail=2,
+n_fin=1, n_fuselage=2, m_chordwise=1)``) and a 4-element clamped wing; the flutter and the
+free-aircraft derivatives (jvp of the jacfwd linearization: minutes of compile) are slow.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxsharp.beam import section_mass, section_stiffness
+from jaxsharp.cases import HALE_SPEED, hale
+from jaxsharp.design import (
+    HALE_BASELINE_SKIN_M,
+    HALE_BASELINE_WEB_M,
+    BoxSpar,
+    SparDesign,
+    apply_design,
+    box_section,
+    clamped_hale_wing,
+    divergence_speed,
+    hale_baseline_design,
+    hale_spar,
+    thickness,
+    trim_response,
+    wing_elements,
+    wing_structural_mass,
+)
+
+SMALL = dict(n_wing=8, n_tail=2, n_fin=1, n_fuselage=2, m_chordwise=1)
+
+
+@pytest.fixture(scope="module")
+def aircraft():
+    return hale(**SMALL)
+
+
+@pytest.fixture(scope="module")
+def spar():
+    return hale_spar()
+
+
+def _walls(spar, t_s, t_w, n=2000):
+    """Direct midpoint integration of the four walls' area, second moments (about the centroid)
+    and the Bredt-Batho J from the wall list (an independent check of box_section)."""
+    b, h = float(spar.width_m), float(spar.height_m)
+    u = (np.arange(n) + 0.5) / n
+    pts, dA, ds_t = [], [], 0.0
+    for y0, z0, y1, z1, t in ((-b / 2, h / 2, b / 2, h / 2, t_s), (-b / 2, -h / 2, b / 2, -h / 2,
+                                                                   t_s),
+                              (-b / 2, -h / 2, -b / 2, h / 2, t_w), (b / 2, -h / 2, b / 2, h / 2,
+                                                                     t_w)):
+        length = np.hypot(y1 - y0, z1 - z0)
+        pts.append(np.stack([y0 + u * (y1 - y0), z0 + u * (z1 - z0)], 1))
+        dA.append(np.full(n, t * length / n))
+        ds_t += length / t
+    p, a = np.concatenate(pts), np.concatenate(dA)
+    return a.sum(), np.sum(a * p[:, 1] ** 2), np.sum(a * p[:, 0] ** 2), 4 * (b * h) ** 2 / ds_t
+
+
+def test_box_section_against_wall_integration(spar):
+    t_s, t_w = 1.1e-3, 0.6e-3
+    sec = box_section(spar, t_s, t_w)
+    area, i_flap, i_edge, j = _walls(spar, t_s, t_w)
+    e, g, rho = (float(x) for x in (spar.youngs_modulus, spar.shear_modulus, spar.density))
+    # thin-walled: the skins' own I ~ b t^3 / 12 is dropped (1e-4 relative here) and the
+    # midpoint rule integrates the webs' z^2 to 1/n^2
+    np.testing.assert_allclose(float(sec.ea), e * area, rtol=1e-12)
+    np.testing.assert_allclose(float(sec.ei_flap), e * i_flap, rtol=1e-6)
+    np.testing.assert_allclose(float(sec.ei_edge - spar.edge_stiffness_extra), e * i_edge,
+                               rtol=1e-6)
+    np.testing.assert_allclose(float(sec.gj), g * j, rtol=1e-12)
+    np.testing.assert_allclose(float(sec.structural_mass), rho * area, rtol=1e-12)
+    np.testing.assert_allclose(float(sec.mass_per_length - sec.structural_mass),
+                               float(spar.nonstructural_mass), rtol=1e-12)
+    i = np.asarray(sec.inertia_cg_b)
+    np.testing.assert_allclose(i[0], i[1] + i[2], rtol=1e-12)  # I_xx = I_yy + I_zz
+    np.testing.assert_allclose(i[1] - float(spar.nonstructural_inertia[0]), rho * i_flap,
+                               rtol=1e-6)
+
+
+def test_square_tube_closed_forms():
+    """A square tube of side a, wall t: J = a^3 t (Bredt-Batho), I = 2 a^3 t / 3."""
+    a, t = 0.2, 1e-3
+    sp = BoxSpar(youngs_modulus=1.0, shear_modulus=1.0, density=1.0, chord=1.0,
+                 width_fraction=a, height_fraction=a)
+    s = box_section(sp, t, t)
+    np.testing.assert_allclose(float(s.gj), a**3 * t, rtol=1e-14)
+    np.testing.assert_allclose(float(s.ei_flap), 2 * a**3 * t / 3, rtol=1e-14)
+    np.testing.assert_allclose(float(s.ei_edge), 2 * a**3 * t / 3, rtol=1e-14)
+    np.testing.assert_allclose(float(s.ea), 4 * a * t, rtol=1e-14)
+
+
+def test_baseline_reproduces_the_hale_wing(aircraft, spar):
+    """The uniform baseline gives the hale wing's GJ, EI_flap, EI_edge, mass and inertias
+    exactly; EA and GA are the box's (1.75e7, 3.05e6, 3.67e6 N vs the case's 1e7 N)."""
+    sec = box_section(spar, HALE_BASELINE_SKIN_M, HALE_BASELINE_WEB_M)
+    k_hale = np.asarray(section_stiffness(1e7, 1e7, 1e7, 2e4, 4e4, 8e6))
+    np.testing.assert_allclose(np.diag(np.asarray(sec.stiffness_matrix()))[3:],
+                               np.diag(k_hale)[3:], rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(sec.mass_matrix()),
+                               np.asarray(section_mass(0.75, (0.1, 0.05, 0.05))), atol=1e-15)
+    assert 0.5 < float(sec.structural_mass) / 0.75 < 0.8  # the box is most of the wing mass
+    model = apply_design(aircraft, hale_baseline_design(2), spar)
+    n_w = SMALL["n_wing"]
+    np.testing.assert_array_equal(np.asarray(model.beam.stiffness[n_w:]),
+                                  np.asarray(aircraft.beam.stiffness[n_w:]))
+    np.testing.assert_allclose(np.asarray(model.beam.stiffness[:n_w, 3:, 3:]),
+                               np.asarray(aircraft.beam.stiffness[:n_w, 3:, 3:]), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(model.beam.mass), np.asarray(aircraft.beam.mass),
+                               atol=1e-15)
+    # whole wing: 32 m of 0.542 kg/m
+    np.testing.assert_allclose(float(wing_structural_mass(aircraft, hale_baseline_design(),
+                                                          spar)),
+                               32.0 * float(sec.structural_mass), rtol=1e-12)
+
+
+def test_wing_elements_and_laws(aircraft, spar):
+    w = wing_elements(aircraft)
+    assert w.indices == tuple(range(SMALL["n_wing"])) and w.n_semi == 4
+    np.testing.assert_allclose(sorted(set(w.eta)), [0.125, 0.375, 0.625, 0.875])
+    wing = clamped_hale_wing(n_elements=4, m_chordwise=1)
+    assert wing_elements(wing).eta == (0.125, 0.375, 0.625, 0.875)
+    # log-linear taper: t(eta) = t_root * (t_tip / t_root) ** eta
+    d = SparDesign(jnp.log(jnp.array([2e-3, 0.25])), jnp.log(jnp.array([1e-3, 1.0])))
+    t_s, t_w = thickness(d, w)
+    np.testing.assert_allclose(np.asarray(t_s), 2e-3 * 0.25 ** np.asarray(w.eta), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(t_w), 1e-3 * np.ones(8), rtol=1e-14)
+    # per element: semi-span element k on both sides
+    pe = SparDesign(jnp.log(jnp.array([4.0, 3.0, 2.0, 1.0]) * 1e-3), jnp.log(jnp.ones(4) * 1e-3),
+                    per_element=True)
+    np.testing.assert_allclose(np.asarray(thickness(pe, w)[0]) * 1e3, [4, 3, 2, 1, 4, 3, 2, 1])
+    # a thinner tip is lighter; the stiffness follows the thickness element by element
+    m = apply_design(aircraft, pe, spar)
+    gj = np.asarray(m.beam.stiffness[:4, 3, 3])
+    assert np.all(np.diff(gj) < 0)
+    assert float(wing_structural_mass(aircraft, pe, spar)) < float(
+        wing_structural_mass(aircraft, SparDesign.uniform(4e-3, 1e-3, per_element=True,
+                                                          n_coefficients=4), spar))
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda: SparDesign.uniform(0.0, 1e-3), "t_skin.*> 0"),
+    (lambda: SparDesign.uniform(1e-3, -1e-3), "t_web.*> 0"),
+    (lambda: SparDesign(jnp.zeros(2), jnp.zeros(3)), "same shape"),
+    (lambda: SparDesign(jnp.zeros((2, 2)), jnp.zeros((2, 2))), r"shape \(k,\)"),
+    (lambda: SparDesign(jnp.array([jnp.nan]), jnp.zeros(1)), "finite"),
+    (lambda: hale_spar(chord=0.0), "chord.*> 0"),
+    (lambda: hale_spar(width_fraction=1.5), r"width_fraction.*\(0, 1\]"),
+    (lambda: hale_spar(youngs_modulus=-1.0), "youngs_modulus.*> 0"),
+    (lambda: hale_spar(nonstructural_mass=-0.1), "nonstructural_mass.*>= 0"),
+    (lambda: hale_spar(nonstructural_inertia=(0.1,)), r"nonstructural_inertia.*\(2,\)"),
+    (lambda: box_section(hale_spar(), jnp.array([1e-3, 0.0]), 1e-3), "t_skin.*> 0"),
+    (lambda: hale_baseline_design().from_vector(jnp.zeros(3)), r"shape \(4,\)"),
+])
+def test_invalid_inputs_raise(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_apply_design_validates(aircraft, spar):
+    with pytest.raises(ValueError, match="per-element design needs 4"):
+        apply_design(aircraft, SparDesign.uniform(1e-3, 1e-3, n_coefficients=3,
+                                                  per_element=True), spar)
+    with pytest.raises(ValueError, match="no lifting surface named 'spar'"):
+        apply_design(aircraft, hale_baseline_design(), spar, surface="spar")
+    with pytest.raises(ValueError, match="must be a BoxSpar"):
+        apply_design(aircraft, hale_baseline_design(), None)
+
+
+def test_mass_gradient_and_no_recompile(aircraft, spar):
+    """Mass gradient by reverse mode vs central differences; a jitted design map traces once
+    for any design and any spar (every float a traced leaf)."""
+    d0 = hale_baseline_design(3)
+
+    @eqx.filter_jit
+    @eqx.debug.assert_max_traces(max_traces=1)
+    def mass_and_model(x, sp):
+        d = d0.from_vector(x)
+        return wing_structural_mass(aircraft, d, sp), apply_design(aircraft, d, sp).beam.mass
+
+    x0 = d0.to_vector() + jnp.array([0.0, -0.3, 0.1, 0.0, 0.2, -0.1])
+    f = lambda x: mass_and_model(x, spar)[0]  # noqa: E731
+    g = jax.grad(f)(x0)
+    h = 1e-6
+    fd = np.array([(f(x0 + h * e) - f(x0 - h * e)) / (2 * h) for e in np.eye(6)])
+    np.testing.assert_allclose(np.asarray(g), fd, rtol=1e-8)
+    mass_and_model(x0 + 0.5, spar)
+    mass_and_model(x0, hale_spar(density=1600.0, chord=1.2))
+
+
+@pytest.fixture(scope="module")
+def trimmed(aircraft, spar):
+    return trim_response(aircraft, hale_baseline_design(2), spar, HALE_SPEED)
+
+
+def test_baseline_trim_matches_the_hale_case(aircraft, trimmed):
+    """The baseline's only difference from the case is the box's EA and GA (module docstring of
+    jaxsharp.design._section): the trim agrees to 1e-3 (measured: tip 3.2077 vs 3.2073 m,
+    alpha to 6e-6 relative)."""
+    from jaxsharp.coupled import trim, wing_summary
+
+    sol = trim(aircraft, HALE_SPEED)
+    w = wing_summary(aircraft, sol)
+    np.testing.assert_allclose(float(trimmed.tip_deflection), float(w.tip_deflection),
+                               rtol=1e-3)
+    np.testing.assert_allclose(float(trimmed.alpha), float(sol.alpha), rtol=1e-4)
+    assert bool(trimmed.converged)
+
+
+def test_trim_response_gradient_matches_fd(aircraft, spar, trimmed):
+    """d(alpha, elevator, thrust, tip deflection) / d(design vector) by the implicit function
+    theorem (jax.jacfwd through the trim) against central differences (step 1e-4 in ln t:
+    truncation ~1e-9; the trim converges to ~1e-10 of the responses)."""
+    from jaxsharp.coupled._static import _trim_jit
+
+    d0 = hale_baseline_design(2)
+    x0 = d0.to_vector()
+
+    def f(x):
+        r = trim_response(aircraft, d0.from_vector(x), spar, HALE_SPEED)
+        return jnp.stack([r.alpha, r.elevator, r.thrust, r.tip_deflection])
+
+    n = eqx.debug.get_num_traces(_trim_jit)
+    jac = np.asarray(jax.jacfwd(f)(x0))
+    h = 1e-4
+    fd = np.stack([(np.asarray(f(x0 + h * e)) - np.asarray(f(x0 - h * e))) / (2 * h)
+                   for e in np.eye(4)], 1)
+    # a new design ran the baseline's compiled trim (the jacfwd traces its own jvp once)
+    assert eqx.debug.get_num_traces(_trim_jit) <= n + 1
+    scale = np.max(np.abs(fd), axis=1, keepdims=True)
+    err = np.max(np.abs(jac - fd) / scale)
+    print(f"trim jacobian vs central differences: max relative error {err:.2e}")
+    assert err < 1e-6
+    # thinner walls: a more flexible wing deflects more (the skin at the root most)
+    assert np.all(jac[3] < 0) and np.argmin(jac[3]) == 0
+
+
+def test_divergence_speed_and_gradient(spar):
+    """The differentiable divergence speed equals jaxsharp.coupled.static_divergence_speed and
+    its gradient (eigenvalue perturbation, jax.grad) matches central differences."""
+    from jaxsharp.coupled import static_divergence_speed
+
+    wing = clamped_hale_wing(n_elements=4, m_chordwise=1)
+    d0 = hale_baseline_design(2)
+    x0 = d0.to_vector()
+
+    def f(x):
+        return divergence_speed(apply_design(wing, d0.from_vector(x), spar))
+
+    v0 = float(f(x0))
+    np.testing.assert_allclose(v0, static_divergence_speed(apply_design(wing, d0, spar)),
+                               rtol=1e-10)
+    np.testing.assert_allclose(v0, static_divergence_speed(wing), rtol=1e-3)  # EA, GA only
+    g = np.asarray(jax.grad(f)(x0))
+    h = 1e-4
+    fd = np.array([(float(f(x0 + h * e)) - float(f(x0 - h * e))) / (2 * h) for e in np.eye(4)])
+    err = np.max(np.abs(g - fd)) / np.max(np.abs(fd))
+    print(f"divergence {v0:.4f} m/s; gradient vs central differences {err:.2e}")
+    assert err < 1e-6
+    # torsion sets divergence: the webs (GJ) matter, the web at the root most
+    assert g[2] > 0 and g[0] > 0
