@@ -104,11 +104,12 @@ def step_rows(repeats: int, mesh: dict, m_wake: int = 40):
     from jaxsharp.coupled import (
         CoupledSettings,
         coupled_step,
+        flow_conditions,
         lattice,
+        predict_state,
         structural_loads,
         trimmed_initial_state,
     )
-    from jaxsharp.coupled._dynamics import _flow, _predict
     from jaxsharp.uvlm import FreeWake, uvlm_step
 
     model = hale(**mesh)
@@ -133,10 +134,11 @@ def step_rows(repeats: int, mesh: dict, m_wake: int = 40):
             _print_row(rows[-1])
 
         def aero(m, st, se=settings):
-            b = _predict(st.beam, dt)
+            b = predict_state(st.beam, dt)
             lat, vel = lattice(m, b.q, b.q_dot, st.controls, None)
-            return uvlm_step(lat, vel, _flow(m, b, jnp.zeros(3), None), st.aero, dt, m.rho,
-                             wake=se.wake, core_radius=m.core_radius)
+            flow = flow_conditions(m, b, jnp.zeros(3), None)
+            return uvlm_step(lat, vel, flow, st.aero, dt, m.rho, wake=se.wake,
+                             core_radius=m.core_radius)
 
         first, run = _time_fn(eqx.filter_jit(aero), (model, state), repeats)
         rows.append((f"  UVLM step alone, {wake_name} wake", size, first, run, 0, 0.0))

@@ -29,6 +29,7 @@ from . import design as design  # noqa: E402
 from . import encounter as encounter  # noqa: E402
 from . import gust as gust  # noqa: E402
 from . import linear as linear  # noqa: E402
+from . import results as results  # noqa: E402
 from . import rigid as rigid  # noqa: E402
 from . import rotation as rotation  # noqa: E402
 from . import uvlm as uvlm  # noqa: E402

@@ -20,8 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxsharp.beam import Newmark
-from jaxsharp.beam._dynamics import momentum_g
+from jaxsharp.beam import Newmark, momentum_g
 from jaxsharp.cases import HALE_SPEED, hale
 from jaxsharp.coupled import (
     CoupledSettings,

@@ -15,8 +15,8 @@ import build_api  # noqa: E402
 sys.path.remove(str(DOCS))
 
 CHECKED = ("jaxsharp.beam", "jaxsharp.uvlm", "jaxsharp.coupled", "jaxsharp.linear",
-           "jaxsharp.gust", "jaxsharp.rigid", "jaxsharp.rotation", "jaxsharp.io",
-           "jaxsharp.cases")
+           "jaxsharp.encounter", "jaxsharp.gust", "jaxsharp.rigid", "jaxsharp.rotation",
+           "jaxsharp.io", "jaxsharp.cases", "jaxsharp.control", "jaxsharp.results")
 
 
 @pytest.fixture(scope="module")

@@ -5,6 +5,9 @@ static solve (``_static``), natural modes (``_modes``) and the Newmark-beta dyna
 and free-flying beams (``_dynamics``).
 """
 
+from ._dynamics import RESULT_MAX_STEPS as RESULT_MAX_STEPS
+from ._dynamics import RESULT_NONFINITE as RESULT_NONFINITE
+from ._dynamics import RESULT_SUCCESS as RESULT_SUCCESS
 from ._dynamics import DynamicsSolution as DynamicsSolution
 from ._dynamics import DynamicState as DynamicState
 from ._dynamics import Newmark as Newmark
@@ -58,4 +61,5 @@ from ._static import STATIC_MAX_STEPS_REACHED as STATIC_MAX_STEPS_REACHED
 from ._static import STATIC_NONFINITE as STATIC_NONFINITE
 from ._static import STATIC_SUCCESS as STATIC_SUCCESS
 from ._static import StaticSolution as StaticSolution
+from ._static import rescale_free as rescale_free
 from ._static import solve_static as solve_static

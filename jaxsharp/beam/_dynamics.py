@@ -58,6 +58,7 @@ import jax.scipy.linalg as jsl
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
+from .. import results
 from ..rigid import position_g_step, quat_ga_step
 from ..rotation import crv_rescale, quat_to_dcm
 from ._energy import (
@@ -89,9 +90,13 @@ __all__ = [
     "rescale_rotations",
 ]
 
-RESULT_SUCCESS = 0
-RESULT_MAX_STEPS = 1
-RESULT_NONFINITE = 2
+RESULT_SUCCESS = results.SUCCESS
+"""``NewtonStats.result`` of a Newmark step: converged (alias of
+:data:`jaxsharp.results.SUCCESS`)."""
+RESULT_MAX_STEPS = results.MAX_STEPS_REACHED
+"""``NewtonStats.result``: the step's Newton loop reached ``max_newton_steps``."""
+RESULT_NONFINITE = results.NONFINITE
+"""``NewtonStats.result``: the Newton iterates became non-finite."""
 _FLOOR = 1e3  # accepted round-off floor of the Newton update, in units of the tolerance
 
 

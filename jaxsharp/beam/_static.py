@@ -19,18 +19,19 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
+from .. import results
 from ..rotation import crv_rescale
 from ._energy import _load_data, _residual_and_tangent, static_residual
 from ._model import BeamLoads, BeamModel, check_loads, free_dofs, from_free, reference_state
 
-__all__ = ["StaticSolution", "solve_static", "STATIC_SUCCESS", "STATIC_MAX_STEPS_REACHED",
-           "STATIC_NONFINITE"]
+__all__ = ["StaticSolution", "solve_static", "rescale_free", "STATIC_SUCCESS",
+           "STATIC_MAX_STEPS_REACHED", "STATIC_NONFINITE"]
 
-STATIC_SUCCESS = 0
-"""``StaticSolution.result``: converged."""
-STATIC_MAX_STEPS_REACHED = 1
+STATIC_SUCCESS = results.SUCCESS
+"""``StaticSolution.result``: converged (alias of :data:`jaxsharp.results.SUCCESS`)."""
+STATIC_MAX_STEPS_REACHED = results.MAX_STEPS_REACHED
 """``StaticSolution.result``: a load step did not converge within ``max_steps`` iterations."""
-STATIC_NONFINITE = 2
+STATIC_NONFINITE = results.NONFINITE
 """``StaticSolution.result``: the iterates became non-finite (diverged)."""
 
 
@@ -52,7 +53,9 @@ class StaticSolution(eqx.Module):
     result: Int[Array, ""]
 
 
-def _rescale_free(model, x, q_fixed):
+def rescale_free(model, x, q_fixed):
+    """The free DOF vector ``x`` with every nodal rotation vector brought to its shortest
+    equivalent (:func:`~jaxsharp.rotation.crv_rescale`); ``q_fixed`` fills the clamped DOFs."""
     q = from_free(model, x, q_fixed)
     psi = jax.vmap(crv_rescale)(q[:, 3:])
     return jnp.concatenate([q[:, :3], psi], 1).reshape(-1)[free_dofs(model)]
@@ -90,7 +93,7 @@ def _newton_primal(inputs):
             r, k = residual_and_tangent(x, lam)
             dx = lx.linear_solve(lx.MatrixLinearOperator(k), -r, lx.LU(), throw=False).value
             dx = dx * _step_scale(dx, rot_mask, max_rotation)
-            x_new = _rescale_free(model, x + dx, q_fixed)
+            x_new = rescale_free(model, x + dx, q_fixed)
             finite = jnp.all(jnp.isfinite(x_new))
             small = jnp.max(jnp.abs(dx)) <= atol + rtol * jnp.max(jnp.abs(x_new))
             return x_new, it + 1, small & finite, finite

@@ -12,7 +12,10 @@ from ._dynamics import CoupledState as CoupledState
 from ._dynamics import coupled_initial_state as coupled_initial_state
 from ._dynamics import coupled_simulate as coupled_simulate
 from ._dynamics import coupled_step as coupled_step
+from ._dynamics import flow_conditions as flow_conditions
+from ._dynamics import predict_state as predict_state
 from ._dynamics import trimmed_initial_state as trimmed_initial_state
+from ._dynamics import wing_monitor_nodes as wing_monitor_nodes
 from ._inputs import doublet as doublet
 from ._inputs import step_input as step_input
 from ._mapping import AttachedSurface as AttachedSurface

@@ -42,7 +42,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from .. import results
 from ..beam import (
+    RESULT_SUCCESS,
     DynamicState,
     Newmark,
     element_strains,
@@ -50,11 +52,9 @@ from ..beam import (
     newmark_solve,
     reference_state,
 )
-from ..beam._dynamics import RESULT_SUCCESS
 from ..rigid import euler_angles, position_g_step, quat_ga_step
 from ..rotation import euler_to_quat, quat_to_dcm
-from ..uvlm import FlowConditions, PrescribedWake, UVLMState, init_state, uvlm_step
-from ..uvlm._wake import WakeConvection
+from ..uvlm import FlowConditions, PrescribedWake, UVLMState, WakeConvection, init_state, uvlm_step
 from ._mapping import nodal_aero_loads
 from ._model import AeroelasticModel, lattice, structural_loads
 
@@ -170,7 +170,7 @@ class CoupledSolution(eqx.Module):
 # ------------------------------------------------------------------------------------------------
 
 
-def _monitor(model: AeroelasticModel):
+def wing_monitor_nodes(model: AeroelasticModel):
     """(tip node, root element) of the surface named 'wing' (or of the first surface), from
     static connectivity only: its last attached node (the starboard tip: surfaces run from port
     to starboard, or from the root outward), and the element joining the reference (or first
@@ -198,14 +198,17 @@ def _far_wake_length(lat):
     return _WAKE_LENGTH_FACTOR * jnp.maximum(ext, 1.0)
 
 
-def _flow(model: AeroelasticModel, beam: DynamicState, u_inf_a, field):
+def flow_conditions(model: AeroelasticModel, beam: DynamicState, u_inf_a, field):
+    """The :class:`~jaxsharp.uvlm.FlowConditions` of ``model`` in the beam state ``beam``: free
+    stream ``u_inf_a`` (m/s, A), and for a free-flying model the body velocities, attitude and
+    position of A in G that the gust ``field`` is sampled with."""
     c_ga = quat_to_dcm(beam.quat_ga)
     if model.free_flying:
         return FlowConditions(u_inf_a, beam.v_a, beam.w_a, c_ga, beam.position_g, field)
     return FlowConditions(u_inf_a, None, None, None, None, field)
 
 
-def _predict(beam: DynamicState, dt) -> DynamicState:
+def predict_state(beam: DynamicState, dt) -> DynamicState:
     """Second-order Taylor predictor of the beam state at ``t + dt`` (weak coupling)."""
     q = beam.q + dt * beam.q_dot + 0.5 * dt**2 * beam.q_ddot
     q_dot = beam.q_dot + dt * beam.q_ddot
@@ -251,7 +254,7 @@ def _aero_structure_pass(model, state, beam_next, controls, thrust, dt, settings
     """UVLM step on the structure ``beam_next`` at t + dt, then the beam step with its loads."""
     controls_dot = (controls - state.controls) / dt
     lat, vel = lattice(model, beam_next.q, beam_next.q_dot, controls, controls_dot)
-    flow = _flow(model, beam_next, u_inf_a, field)
+    flow = flow_conditions(model, beam_next, u_inf_a, field)
     aero, loads = uvlm_step(lat, vel, flow, state.aero, dt, model.rho, wake=settings.wake,
                             core_radius=model.core_radius, throw=False,
                             far_wake=settings.far_wake)
@@ -283,9 +286,9 @@ def coupled_step(model: AeroelasticModel, state: CoupledState, controls, thrust,
     gravity_g = jnp.stack([0.0, 0.0, -model.gravity])
 
     beam, aero, loads, stats = _aero_structure_pass(
-        model, state, _predict(state.beam, dt), controls, thrust, dt, settings, u_inf_a, field,
+        model, state, predict_state(state.beam, dt), controls, thrust, dt, settings, u_inf_a, field,
         gravity_g)
-    beam_in = _predict(state.beam, dt)
+    beam_in = predict_state(state.beam, dt)
     change = jnp.max(jnp.abs(beam.q[:, :3] - beam_in.q[:, :3]))
     if settings.n_subiterations:
         def body(k, carry):
@@ -317,14 +320,14 @@ def _outputs(model, state: CoupledState, loads, thrust, result, steps, change
     """The outputs at ``state`` given the aerodynamic ``loads`` (:class:`UVLMLoads`) the state's
     beam accelerations were solved with, the ``thrust`` (p,) N, the beam step's ``result``
     code and Newton ``steps``, and the coupling ``change`` (m)."""
-    tip, root_element = _monitor(model)
+    tip, root_element = wing_monitor_nodes(model)
     b = state.beam
     ref = reference_state(model.beam)
     strain = element_strains(model.beam, b.q)[root_element]
     moment_b = (model.beam.stiffness[root_element] @ strain)[3:]
     ok = jnp.all(jnp.isfinite(loads.force_a))
     # strongly typed diagnostics: the same types whether they come from a step or a state
-    result = jnp.asarray(jnp.where(ok, result, 2), jnp.int64)
+    result = jnp.asarray(jnp.where(ok, result, results.NONFINITE), jnp.int64)
     return CoupledOutputs(state.aero.time, b.position_g, euler_angles(b.quat_ga), b.v_a, b.w_a,
                           b.q, b.q[tip, 2] - ref[tip, 2], moment_b, loads.force_a,
                           loads.moment_a, loads.lift, state.controls, thrust, result,
@@ -378,7 +381,7 @@ def _initial_state(model, dt, settings, *, q, q_dot, v_a, w_a, quat_ga, position
                           quat_ga=quat_ga, position_g=position_g,
                           gravity_g=jnp.stack([0.0, 0.0, -model.gravity]))
     lat, vel = lattice(model, beam0.q, None, controls, None)
-    flow = _flow(model, beam0, u_inf_a, field)
+    flow = flow_conditions(model, beam0, u_inf_a, field)
     aero = init_state(lat, flow, dt, settings.m_wake, steady=steady_wake,
                       core_radius=model.core_radius,
                       far_wake_length=_far_wake_length(lat) if settings.far_wake else None)

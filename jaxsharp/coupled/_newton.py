@@ -19,11 +19,13 @@ import lineax as lx
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
-NEWTON_SUCCESS = 0
-"""``NewtonSolution.result``: converged."""
-NEWTON_MAX_STEPS_REACHED = 1
+from .. import results
+
+NEWTON_SUCCESS = results.SUCCESS
+"""``NewtonSolution.result``: converged (alias of :data:`jaxsharp.results.SUCCESS`)."""
+NEWTON_MAX_STEPS_REACHED = results.MAX_STEPS_REACHED
 """``NewtonSolution.result``: a load step did not converge within ``max_steps`` iterations."""
-NEWTON_NONFINITE = 2
+NEWTON_NONFINITE = results.NONFINITE
 """``NewtonSolution.result``: the iterates became non-finite (diverged)."""
 
 

@@ -20,15 +20,16 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from .. import results
 from ..beam import (
     free_dofs,
     from_free,
     reference_state,
+    rescale_free,
     static_residual,
     tangent_stiffness,
     to_free,
 )
-from ..beam._static import _rescale_free
 from ..rotation import rotation_y
 from ..uvlm import FlowConditions, steady_solve
 from ._mapping import nodal_aero_loads
@@ -39,7 +40,7 @@ _WAKE_LENGTH_FACTOR = 1000.0  # horseshoe length in units of the largest lattice
 TRIM_MAX_ALPHA = float(np.deg2rad(30.0))
 """Largest trimmed angle of attack (rad, 30 deg): a converged trim beyond it is reported as
 ``TRIM_IMPLAUSIBLE``."""
-TRIM_IMPLAUSIBLE = 3
+TRIM_IMPLAUSIBLE = results.IMPLAUSIBLE
 """Trim result code: Newton converged, but to ``|alpha| > TRIM_MAX_ALPHA`` (no trim)."""
 
 
@@ -85,7 +86,7 @@ def _project(x, args):
     model = args[0]
     n_free = len(to_free(model.beam, reference_state(model.beam)))
     q_fixed = reference_state(model.beam)
-    return jnp.concatenate([_rescale_free(model.beam, x[:n_free], q_fixed), x[n_free:]])
+    return jnp.concatenate([rescale_free(model.beam, x[:n_free], q_fixed), x[n_free:]])
 
 
 # ----------------------------------------------------------------------------------------------

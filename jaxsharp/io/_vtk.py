@@ -260,7 +260,7 @@ def eigenvector_shape(system, model, vector) -> np.ndarray:
     the ``q`` entries of ``vector`` (``Eigen.vectors[:, k]``, the states of ``system``, a
     :class:`~jaxsharp.linear.DescriptorStateSpace` from
     :func:`~jaxsharp.linear.linearize_coupled`) on the free nodes of ``model``."""
-    from ..linear._coupled import _free_nodes
+    from ..linear import free_nodes as _free_nodes
 
     vector = np.asarray(vector)
     if vector.shape != (system.states.size,):

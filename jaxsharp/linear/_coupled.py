@@ -48,7 +48,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..beam import element_strains, reference_state
-from ..coupled._dynamics import CoupledState, _monitor, coupled_initial_state, coupled_step
+from ..coupled import (
+    CoupledState,
+    coupled_initial_state,
+    coupled_step,
+    flow_conditions,
+    predict_state,
+    wing_monitor_nodes,
+)
 from ..rigid import euler_angles, quat_ga_step
 from ..rotation import euler_to_quat
 from ._names import make_layout
@@ -136,7 +143,7 @@ def coupled_outputs(model, state_eq: CoupledState, *, internal_loads: bool = Fal
     ``internal_loads_b`` (n_elements, 6), every element's internal forces (N) and moments
     (N m) in its B frame, ``stiffness @ strain`` (the load distribution of a gust-loads
     envelope)."""
-    tip, root_element = _monitor(model)
+    tip, root_element = wing_monitor_nodes(model)
     free = _free_nodes(model)
     ref = reference_state(model.beam)
 
@@ -199,9 +206,7 @@ def coupled_residual(model, state_eq: CoupledState, dt, settings, u_inf_a):
     a state held at ``state_eq`` (see :func:`linearize_coupled`). ``R(x+, x, u) = 0`` for
     ``x+`` the state after one :func:`~jaxsharp.coupled.coupled_step` from ``x``."""
     from ..beam import newmark_residual
-    from ..coupled._dynamics import _flow, _predict
-    from ..coupled._mapping import nodal_aero_loads
-    from ..coupled._model import lattice, structural_loads
+    from ..coupled import lattice, nodal_aero_loads, structural_loads
     from ..uvlm import uvlm_step
 
     free = _free_nodes(model)
@@ -211,10 +216,10 @@ def coupled_residual(model, state_eq: CoupledState, dt, settings, u_inf_a):
 
     def residual(xn, x, u):
         s, sn = _to_coupled(model, x, state_eq), _to_coupled(model, xn, state_eq)
-        struct = sn.beam if strong else _predict(s.beam, dt)
+        struct = sn.beam if strong else predict_state(s.beam, dt)
         controls_dot = (u["controls"] - s.controls) / dt
         lat, vel = lattice(model, struct.q, struct.q_dot, u["controls"], controls_dot)
-        flow = _flow(model, struct, u_inf_a, None)
+        flow = flow_conditions(model, struct, u_inf_a, None)
         gust = (None if "gust" not in u else
                 tuple(u["gust"][k] @ flow.c_ga for k in keys))  # G -> A at the attitude
         aero, loads = uvlm_step(lat, vel, flow, s.aero, dt, model.rho, wake=settings.wake,

@@ -22,16 +22,14 @@ __all__ = ["collocation_points_g", "gust_inputs"]
 def collocation_points_g(model, state) -> dict:
     """Collocation points (m, G) of ``model``'s lattice at coupled ``state``: a dict over
     surfaces (the keys of the gust inputs) of ``(M, N, 3)`` arrays."""
-    from ..coupled._dynamics import _flow
-    from ..coupled._model import lattice
-    from ..uvlm._system import lattice_data
-    from ..uvlm._unsteady import validate_lattice, validate_velocities
+    from ..coupled import flow_conditions, lattice
+    from ..uvlm import lattice_data, validate_lattice, validate_velocities
 
     b = state.beam
     lat, vel = lattice(model, b.q, b.q_dot, state.controls)
     lat = validate_lattice(lat)
     data = lattice_data(lat, validate_velocities(lat, vel))
-    flow = _flow(model, b, jnp.zeros(3), None)  # the attitude and origin of A in G
+    flow = flow_conditions(model, b, jnp.zeros(3), None)  # the attitude and origin of A in G
     return {k: flow.origin_g + g.collocation_a @ flow.c_ga.T
             for k, g in zip(_surface_keys(model), data.geometry, strict=True)}
 
@@ -56,9 +54,9 @@ def gust_inputs(system, model, state, field, n_steps: int) -> Float[Array, "N m"
     pts = collocation_points_g(model, state)
     keys = sorted(pts)  # the gust inputs' (sorted-key) order
     flat = jnp.concatenate([pts[k].reshape(-1, 3) for k in keys])  # (K, 3)
-    from ..coupled._dynamics import _flow
+    from ..coupled import flow_conditions
 
-    flow = _flow(model, state.beam, jnp.zeros(3), None)
+    flow = flow_conditions(model, state.beam, jnp.zeros(3), None)
     v_g = flow.c_ga @ flow.v_a  # reference flight velocity in G (zero for a clamped model)
     t0 = state.aero.time
     dt = system.dt

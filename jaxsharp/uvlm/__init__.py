@@ -19,6 +19,8 @@ from ._lattice import collocation_points as collocation_points
 from ._lattice import panel_areas as panel_areas
 from ._lattice import ring_geometry as ring_geometry
 from ._lattice import ring_vertices as ring_vertices
+from ._lattice import validate_lattice as validate_lattice
+from ._lattice import validate_velocities as validate_velocities
 from ._loads import UVLMLoads as UVLMLoads
 from ._loads import lift_drag_directions as lift_drag_directions
 from ._steady import SteadyAeroResult as SteadyAeroResult
