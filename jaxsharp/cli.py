@@ -1363,6 +1363,111 @@ def cmd_tune(args) -> int:
     return 0
 
 
+def design_result(name: str, *, u_inf: float | None = None, n_wing: int = 8, n_tail: int = 2,
+                  n_fin: int = 1, n_fuselage: int = 2, m_chordwise: int = 1,
+                  wake_chords: float = 8.0, wing_elements: int = 4, wing_chordwise: int = 4,
+                  n_coefficients: int = 2, flutter: bool = True, flutter_margin: float = 1.15,
+                  tip_deflection_max: float = 4.0, min_gauge_mm: float = 0.3,
+                  max_iterations: int = 30, check: bool = True) -> dict:
+    """Minimum box-spar mass of the aircraft's wing (:func:`jaxsharp.design.optimize`): the
+    hale box spar (:func:`jaxsharp.design.hale_spar`) with log-polynomial skin and web laws of
+    ``n_coefficients`` coefficients, flutter (unless not ``flutter``) and divergence of the
+    clamped wing (``wing_elements`` x ``wing_chordwise`` panels) at least ``flutter_margin`` x
+    the flight speed, trimmed tip deflection at most ``tip_deflection_max`` m, walls at least
+    ``min_gauge_mm`` thick; the optimum re-trimmed on the default-size aircraft's finer mesh
+    (``check``)."""
+    from .design import clamped_hale_wing, hale_baseline_design, hale_spar, optimize
+
+    speed = _speed(name, u_inf, 30.0)
+    mesh = {"n_wing": n_wing, "n_tail": n_tail, "n_fin": n_fin, "n_fuselage": n_fuselage,
+            "m_chordwise": m_chordwise}
+    model = _case(name, **mesh)
+    wing = clamped_hale_wing(n_elements=wing_elements, m_chordwise=wing_chordwise)
+    _log(f"minimum wing mass of '{name}' at {speed} m/s: aircraft {n_wing} wing elements, "
+         f"clamped wing {wing_elements} x {wing_chordwise} panels, "
+         f"{'flutter and ' if flutter else ''}divergence >= {flutter_margin:g} U, tip <= "
+         f"{tip_deflection_max:g} m (compiles take minutes on a small CPU)")
+    check_mesh = {"n_wing": 16, "n_tail": 4, "n_fin": 2, "n_fuselage": 5, "m_chordwise": 2}
+    res = optimize(model, wing, hale_spar(), hale_baseline_design(n_coefficients), u_inf=speed,
+                   flutter=flutter, flutter_margin=flutter_margin,
+                   tip_deflection_max=tip_deflection_max, min_gauge_m=1e-3 * min_gauge_mm,
+                   max_iter=max_iterations, check_mesh=check_mesh if check else None,
+                   sweep_speeds=np.linspace(0.8, 2.4, 9) * speed, wake_chords=wake_chords,
+                   log=_log)
+    out = {"case": name, "u_inf_m_s": speed, "mesh": mesh,
+           "clamped_wing": {"n_elements": wing_elements, "m_chordwise": wing_chordwise,
+                            "wake_chords": wake_chords},
+           "n_coefficients": n_coefficients, "flutter_margin": flutter_margin,
+           "tip_deflection_max_m": tip_deflection_max, "min_gauge_mm": min_gauge_mm}
+    out.update(res.as_dict())
+    return out
+
+
+def cmd_design(args) -> int:
+    res = design_result(args.case, u_inf=args.u_inf, n_wing=args.n_wing, n_tail=args.n_tail,
+                        n_fin=args.n_fin, n_fuselage=args.n_fuselage,
+                        m_chordwise=args.m_chordwise, wake_chords=args.wake_chords,
+                        wing_elements=args.wing_elements, wing_chordwise=args.wing_chordwise,
+                        n_coefficients=args.n_coefficients, flutter=not args.no_flutter,
+                        flutter_margin=args.flutter_margin,
+                        tip_deflection_max=args.tip_deflection_max,
+                        min_gauge_mm=args.min_gauge_mm, max_iterations=args.iterations,
+                        check=not args.no_check)
+
+    def fmt(x, spec=".3f"):
+        return "-" if x is None else format(x, spec)
+
+    def table(r):
+        b, o = r["baseline_responses"], r["responses"]
+        print(f"minimum wing mass of '{r['case']}' at {r['u_inf_m_s']} m/s (box spar, "
+              f"{r['n_coefficients']}-coefficient log-thickness laws; SLSQP "
+              f"{r['n_iterations']} iterations, {r['n_evaluations']} evaluations, "
+              f"{r['n_gradients']} gradients, {r['wall_s']:.0f} s; {r['message']})")
+        print(f"  {'':22} {'baseline':>10} {'optimum':>10}")
+        print(f"  {'box spar mass (kg)':22} {r['baseline_wing_mass_kg']:10.3f} "
+              f"{r['wing_mass_kg']:10.3f}  ({r['mass_saving_percent']:.1f} % lighter)")
+        for key, label in (("flutter_speed_m_s", "flutter (m/s)"),
+                           ("divergence_speed_m_s", "divergence (m/s)"),
+                           ("tip_deflection_m", "tip deflection (m)"),
+                           ("alpha_deg", "trim alpha (deg)")):
+            print(f"  {label:22} {fmt(b[key]):>10} {fmt(o[key]):>10}")
+        print("  thickness (mm, root..tip): skin "
+              + " ".join(f"{t:.3f}" for t in r["thickness_skin_mm"]) + "; web "
+              + " ".join(f"{t:.3f}" for t in r["thickness_web_mm"]))
+        print("  constraints (>= 0): " + ", ".join(f"{k} {v:+.2e}"
+                                                  for k, v in r["constraints"].items())
+              + f"; active: {', '.join(r['active']) or 'none'}")
+        c = r["check"]
+        if c is not None:
+            print(f"  check on the finer aircraft mesh (n_wing {c['mesh']['n_wing']}, M "
+                  f"{c['mesh']['m_chordwise']}): tip deflection {c['tip_deflection_m']:.3f} m "
+                  f"(baseline {c['baseline_tip_deflection_m']:.3f} m), alpha "
+                  f"{c['alpha_deg']:.3f} deg")
+
+    _emit(res, args.json, table)
+    return 0
+
+
+def _check_design(args) -> str | None:
+    problem = _need_aircraft(args, "design") or _hale_mesh(args, "--n-wing", "--n-tail")
+    if problem:
+        return problem
+    if args.case != "hale":
+        return (f"argument case: the sizing law (jaxsharp.design.hale_spar) is calibrated to "
+                f"the 'hale' wing; got '{args.case}'.")
+    if args.wing_elements > 64:
+        return f"argument --wing-elements: at most 64 (a design study); got {args.wing_elements}."
+    if args.n_coefficients > 6:
+        return ("argument --n-coefficients: at most 6 (a smooth law; 1 uniform, 2 log-linear, "
+                f"3 log-quadratic); got {args.n_coefficients}.")
+    if args.flutter_margin < 1.0:
+        return f"argument --flutter-margin: must be >= 1; got {args.flutter_margin:g}."
+    if args.min_gauge_mm >= 5.0:
+        return (f"argument --min-gauge-mm: must be below the 5 mm maximum gauge; got "
+                f"{args.min_gauge_mm:g}.")
+    return None
+
+
 def _check_gust(args) -> str | None:
     problem = (_need_aircraft(args, args.command) or _hale_mesh(args, "--n-wing", "--n-tail"))
     if problem:
@@ -1623,6 +1728,38 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--vtk", type=output_dir, default=None,
                    help="ParaView series (a directory: march.pvd, one VTU per step and part)")
     s.add_argument("--json", action="store_true")
+    de = command("design", cmd_design, _check_design,
+                 help="minimum wing mass (box spar wall thicknesses) under flutter, divergence "
+                 "and tip-deflection constraints: SLSQP on jax gradients")
+    de.add_argument("--u-inf", type=SPEED, default=None,
+                    help=f"flight speed (m/s, {speed_help}), default 30")
+    _aircraft_mesh_options(de)
+    de.set_defaults(n_wing=8, n_tail=2, n_fin=1, n_fuselage=2, m_chordwise=1, wake_chords=8.0)
+    for action in de._actions:  # the defaults of the small mesh in the help text
+        if action.dest in ("n_wing", "n_tail", "n_fin", "n_fuselage", "m_chordwise"):
+            action.help = f"aircraft mesh (default {de.get_default(action.dest)})"
+        if action.dest == "wake_chords":
+            action.help = "clamped wing's frozen wake length (chords, default 8)"
+    de.add_argument("--wing-elements", type=positive_int, default=4,
+                    help="clamped wing for flutter and divergence: elements (default 4)")
+    de.add_argument("--wing-chordwise", type=positive_int, default=4,
+                    help="clamped wing: chordwise panels (default 4)")
+    de.add_argument("--n-coefficients", type=positive_int, default=2,
+                    help="coefficients of each log-thickness law over the span (1 uniform, 2 "
+                    "log-linear, default 2)")
+    de.add_argument("--flutter-margin", type=positive_float("x U"), default=1.15,
+                    help="flutter and divergence speed at least this times U (default 1.15)")
+    de.add_argument("--tip-deflection-max", type=positive_float("m"), default=4.0,
+                    help="trimmed tip deflection bound (m, default 4)")
+    de.add_argument("--min-gauge-mm", type=positive_float("mm"), default=0.3,
+                    help="minimum wall thickness (mm, default 0.3)")
+    de.add_argument("--iterations", type=positive_int, default=30,
+                    help="SLSQP iterations at most (default 30)")
+    de.add_argument("--no-flutter", action="store_true",
+                    help="divergence and deflection only (no flutter compile: fast)")
+    de.add_argument("--no-check", action="store_true",
+                    help="skip the re-trim of the optimum on a finer aircraft mesh")
+    de.add_argument("--json", action="store_true")
     for name, func, text in (
             ("gust", cmd_gust, "a 1-cos or DARPA gust encounter of a trimmed aircraft (linear "
              "model, or --nonlinear march), open or closed loop (--kp): peak loads, deflection, "

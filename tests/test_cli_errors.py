@@ -117,6 +117,21 @@ BAD = [
     ("tune hale --iterations 0", "--iterations", "integer >= 1"),
     ("tune goland-wing", "case", "needs a free-flying aircraft"),
     ("tune hale --darpa", "--darpa", "unrecognized arguments"),
+    # structural design
+    ("design patil-wing", "case", "needs a free-flying aircraft"),
+    ("design hale-rigid", "case", "calibrated to the 'hale' wing"),
+    ("design hale --flutter-margin 0.9", "--flutter-margin", ">= 1"),
+    ("design hale --flutter-margin -1", "--flutter-margin", "> 0 (x U)"),
+    ("design hale --tip-deflection-max 0", "--tip-deflection-max", "> 0 (m)"),
+    ("design hale --min-gauge-mm -0.1", "--min-gauge-mm", "> 0 (mm)"),
+    ("design hale --min-gauge-mm 6", "--min-gauge-mm", "5 mm maximum gauge"),
+    ("design hale --n-wing 12", "--n-wing", "multiple of 8"),
+    ("design hale --iterations 0", "--iterations", "integer >= 1"),
+    ("design hale --n-coefficients 9", "--n-coefficients", "at most 6"),
+    ("design hale --wing-elements 0", "--wing-elements", "integer >= 1"),
+    ("design hale --wing-elements 100", "--wing-elements", "at most 64"),
+    ("design hale --u-inf 0", "--u-inf", "(0, 340)"),
+    ("design hale --darpa", "--darpa", "unrecognized arguments"),
     # output files
     ("simulate patil-wing --out /nonexistent-dir/h.npz", "--out", "directory that exists"),
     ("simulate patil-wing --plot /", "--plot", "directory that exists"),
@@ -124,7 +139,7 @@ BAD = [
 
 _ANALYSES = ("modes_result", "aero_result", "trim_result", "stability_result", "flutter_result",
              "simulate_result", "simulate_aircraft_result", "demo_result", "gust_result",
-             "gust_sweep_result", "tune_result", "_case")
+             "gust_sweep_result", "tune_result", "design_result", "_case")
 
 
 @pytest.fixture(scope="module")
@@ -230,7 +245,7 @@ def test_the_hale_mesh_rule_matches_the_builder():
 
 @pytest.mark.parametrize("argv", [[], ["demo"], ["cases"], ["modes"], ["aero"], ["trim"],
                                   ["stability"], ["flutter"], ["simulate"], ["gust"],
-                                  ["gust-sweep"], ["tune"]])
+                                  ["gust-sweep"], ["tune"], ["design"]])
 def test_help_works(argv, nothing_runs, capsys):
     with pytest.raises(SystemExit) as exc:
         main([*argv, "--help"])

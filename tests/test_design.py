@@ -265,3 +265,157 @@ def test_divergence_speed_and_gradient(spar):
     assert err < 1e-6
     # torsion sets divergence: the webs (GJ) matter, the web at the root most
     assert g[2] > 0 and g[0] > 0
+
+
+def _check_feasible_optimum(res, tip_max):
+    assert res.success, res.message
+    assert res.wing_mass_kg < res.baseline_wing_mass_kg
+    assert all(v >= -1e-6 for v in res.constraints.values()), res.constraints
+    assert res.responses["tip_deflection_m"] <= tip_max * (1 + 1e-6)
+    assert res.n_iterations >= 1 and len(res.history) == res.n_evaluations
+    t = np.concatenate([res.thickness_skin_m, res.thickness_web_m])
+    assert np.all(t >= 3e-4 * (1 - 1e-9)) and np.all(t <= 5e-3 * (1 + 1e-9))
+
+
+def test_optimize_divergence_and_deflection(aircraft, spar):
+    """The study without flutter (the programs of the tests above: no new compile but the
+    gradients'): the mass drops, every constraint holds, the deflection bound is active, and a
+    uniformly thinner wing (1 % off every wall) would violate it (a constrained minimum, not an
+    iteration cap)."""
+    from jaxsharp.design import optimize
+
+    wing = clamped_hale_wing(n_elements=4, m_chordwise=1)
+    d0 = hale_baseline_design(2)
+    res = optimize(aircraft, wing, spar, d0, u_inf=HALE_SPEED, flutter=False,
+                   tip_deflection_max=4.0, min_gauge_m=3e-4)
+    print(f"no-flutter study: {res.baseline_wing_mass_kg:.3f} -> {res.wing_mass_kg:.3f} kg, "
+          f"{res.n_iterations} iterations, active {res.active}, {res.wall_s:.0f} s")
+    _check_feasible_optimum(res, 4.0)
+    assert "tip_deflection" in res.active
+    thinner = res.design.from_vector(res.design.to_vector().at[0].add(-0.01)
+                                     .at[2].add(-0.01))
+    tip = float(trim_response(aircraft, thinner, spar, HALE_SPEED).tip_deflection)
+    assert tip > 4.0
+    # the recorded baseline is the start
+    np.testing.assert_allclose(res.baseline_responses["tip_deflection_m"],
+                               res.history[0]["tip_deflection_m"], rtol=1e-12)
+
+
+def test_cli_design_json(capsys):
+    """``jaxsharp design hale --no-flutter --no-check --json`` on the small mesh (the same
+    compiled programs as above) prints one JSON object with the optimum."""
+    import json
+
+    from jaxsharp.cli import main
+
+    assert main(["design", "hale", "--no-flutter", "--no-check", "--iterations", "3",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["case"] == "hale" and out["n_iterations"] <= 3
+    assert out["wing_mass_kg"] < out["baseline_wing_mass_kg"]
+    assert out["responses"]["flutter_speed_m_s"] is None
+    assert len(out["thickness_skin_mm"]) == 4 and out["check"] is None
+
+
+# ------------------------------------------------------------------------------------------------
+# slow: flutter and the free aircraft's linear model (jvp of the jacfwd linearization)
+# ------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def flutter_wing():
+    """The smallest clamped hale wing that flutters here: 4 elements, M = 4, 8-chord wake (one
+    chordwise panel, M = 1, finds no flutter crossing between 30 and 70 m/s)."""
+    from jaxsharp.design import ClampedWingFlutter
+
+    return ClampedWingFlutter(clamped_hale_wing(n_elements=4, m_chordwise=4), wake_chords=8.0)
+
+
+@pytest.mark.slow  # the jvp of the linearization compiles for ~5-10 min on the loaded 2 cores
+def test_flutter_speed_gradient_matches_fd(flutter_wing, spar):
+    """d V_f / d(design) by the implicit function theorem (one jax.jvp per variable) against
+    central differences of the flutter speed (Newton to 1e-12; step 1e-4 in ln t)."""
+    d0 = hale_baseline_design(2)
+    x0 = d0.to_vector()
+    _, fr = flutter_wing.sweep(d0, spar, jnp.linspace(30.0, 70.0, 9))
+    guess = (float(fr.flutter_speed_m_s), 1j * float(fr.flutter_frequency_rad_s))
+
+    def vf(x):
+        return flutter_wing(d0.from_vector(x), spar, guess[0], guess[1]).speed_m_s
+
+    v0 = float(vf(x0))
+    g = np.array([float(jax.jvp(vf, (x0,), (e,))[1]) for e in jnp.eye(4)])
+    h = 1e-4
+    fd = np.array([(float(vf(x0 + h * e)) - float(vf(x0 - h * e))) / (2 * h) for e in np.eye(4)])
+    err = np.max(np.abs(g - fd)) / np.max(np.abs(fd))
+    print(f"flutter {v0:.4f} m/s; dV_f/dx {g}; central differences {fd}; error {err:.2e}")
+    assert 35.0 < v0 < 55.0
+    assert err < 1e-5
+    assert g[2] > 0  # thicker webs (GJ) delay flutter
+
+
+@pytest.mark.slow  # compiles the flutter programs (or finds them in the persistent cache)
+def test_optimize_with_flutter(aircraft, spar):
+    """The design study of issue 13: flutter and divergence of the clamped wing >= 1.15 U,
+    trimmed tip deflection <= 4 m, walls 0.3-5 mm; checked by a re-trim on 16 wing elements."""
+    from jaxsharp.design import optimize
+
+    wing = clamped_hale_wing(n_elements=4, m_chordwise=4)
+    res = optimize(aircraft, wing, spar, hale_baseline_design(2), u_inf=HALE_SPEED,
+                   tip_deflection_max=4.0, min_gauge_m=3e-4,
+                   sweep_speeds=np.linspace(24.0, 72.0, 9),
+                   check_mesh=dict(n_wing=16, n_tail=2, n_fin=1, n_fuselage=2, m_chordwise=1))
+    print(res.as_dict())
+    _check_feasible_optimum(res, 4.0)
+    assert res.responses["flutter_speed_m_s"] >= 1.15 * HALE_SPEED * (1 - 1e-6)
+    # the finer mesh's tip deflection is within 5 % of the optimiser's small mesh
+    assert abs(res.check["tip_deflection_m"] / res.responses["tip_deflection_m"] - 1) < 0.05
+
+
+@pytest.mark.slow  # the jvp of the aircraft linearization: many minutes of compile
+def test_least_damped_eigenvalue_gradient_matches_fd(aircraft, spar):
+    """Re s of the free aircraft's least-damped resolved eigenvalue: d/d(design) by the trim's
+    implicit function theorem, a jvp of the jacfwd linearization and eigenvalue perturbation,
+    against central differences."""
+    from jaxsharp.design import aircraft_least_damped
+
+    d0 = hale_baseline_design(2)
+    x0 = d0.to_vector()
+
+    def re_s(x):
+        return jnp.real(aircraft_least_damped(aircraft, d0.from_vector(x), spar, HALE_SPEED,
+                                              m_wake=8))
+
+    s0 = float(re_s(x0))
+    g = np.array([float(jax.jvp(re_s, (x0,), (e,))[1]) for e in jnp.eye(4)])
+    h = 1e-4
+    fd = np.array([(float(re_s(x0 + h * e)) - float(re_s(x0 - h * e))) / (2 * h)
+                   for e in np.eye(4)])
+    err = np.max(np.abs(g - fd)) / np.max(np.abs(fd))
+    print(f"least-damped Re s {s0:.5f} 1/s; gradient {g}; FD {fd}; error {err:.2e}")
+    assert err < 1e-4
+
+
+@pytest.mark.slow  # the jvp of the aircraft linearization with gust inputs and the march
+def test_peak_gust_rbm_gradient_matches_fd(aircraft, spar):
+    """Peak root bending moment deviation in a 1-cos gust at 0.01 U of a fixed length near the
+    critical one: gradient (trim IFT, jvp of the linearization, linear march) vs central
+    differences."""
+    from jaxsharp.design import peak_gust_rbm
+
+    d0 = hale_baseline_design(2)
+    x0 = d0.to_vector()
+
+    def pk(x):
+        return peak_gust_rbm(aircraft, d0.from_vector(x), spar, HALE_SPEED,
+                             intensity=0.01 * HALE_SPEED, n_steps=120, m_wake=8,
+                             length=46.0).peak
+
+    p0 = float(pk(x0))
+    g = np.array([float(jax.jvp(pk, (x0,), (e,))[1]) for e in jnp.eye(4)])
+    h = 1e-4
+    fd = np.array([(float(pk(x0 + h * e)) - float(pk(x0 - h * e))) / (2 * h)
+                   for e in np.eye(4)])
+    err = np.max(np.abs(g - fd)) / np.max(np.abs(fd))
+    print(f"peak gust RBM {p0:.4f} N m; gradient {g}; FD {fd}; error {err:.2e}")
+    assert err < 1e-4

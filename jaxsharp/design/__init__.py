@@ -7,6 +7,9 @@ study by SLSQP fed by jax gradients.
 from ._eigen import divergence_speed as divergence_speed
 from ._eigen import largest_real_generalized_eigenvalue as largest_real_generalized_eigenvalue
 from ._eigen import least_damped_eigenvalue as least_damped_eigenvalue
+from ._optimize import DesignProblem as DesignProblem
+from ._optimize import DesignResult as DesignResult
+from ._optimize import optimize as optimize
 from ._parametrization import SparDesign as SparDesign
 from ._parametrization import WingElements as WingElements
 from ._parametrization import apply_design as apply_design

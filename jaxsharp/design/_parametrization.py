@@ -127,6 +127,10 @@ def wing_elements(model, surface: str = "wing") -> WingElements:
     if root is None or root not in nodes:
         raise ValueError(f"wing_elements: surface '{surface}' must pass through the model's root "
                          "node (the reference node, or a clamped node).")
+    if not _concrete(model.beam.node_positions_a):
+        raise ValueError("wing_elements: the model's node positions are traced (inside jit); "
+                         "call wing_elements(model) outside and pass it as apply_design(..., "
+                         "wing=...).")
     x = np.asarray(model.beam.node_positions_a)
     en = np.asarray(model.beam.element_nodes)
     pair_to_e = {frozenset(map(int, p)): e for e, p in enumerate(en)}
@@ -169,16 +173,18 @@ def thickness(design: SparDesign, wing: WingElements):
     return jnp.exp(powers @ design.log_skin), jnp.exp(powers @ design.log_web)
 
 
-def apply_design(model, design: SparDesign, spar: BoxSpar, *, surface: str = "wing"):
+def apply_design(model, design: SparDesign, spar: BoxSpar, *, surface: str = "wing",
+                 wing: WingElements | None = None):
     """``model`` with its wing elements' ``beam.stiffness`` and ``beam.mass`` those of the box
     ``spar`` of thicknesses ``design`` (``eqx.tree_at``; every other leaf unchanged). Jittable
     and differentiable in ``design`` and ``spar``; the wing's elements are found from the mesh
-    (:func:`wing_elements`)."""
+    (:func:`wing_elements`), or given as ``wing`` (static: needed when the model itself is a
+    traced argument of a jitted function)."""
     if not isinstance(design, SparDesign):
         raise ValueError(f"apply_design: design must be a SparDesign, got {type(design)}.")
     if not isinstance(spar, BoxSpar):
         raise ValueError(f"apply_design: spar must be a BoxSpar, got {type(spar)}.")
-    wing = wing_elements(model, surface)
+    wing = wing_elements(model, surface) if wing is None else wing
     t_s, t_w = thickness(design, wing)
     sec = box_section(spar, t_s, t_w)
     idx = np.asarray(wing.indices)
@@ -187,11 +193,12 @@ def apply_design(model, design: SparDesign, spar: BoxSpar, *, surface: str = "wi
     return eqx.tree_at(lambda mo: (mo.beam.stiffness, mo.beam.mass), model, (k, m))
 
 
-def wing_structural_mass(model, design: SparDesign, spar: BoxSpar, *, surface: str = "wing"
-                         ) -> Float[Array, ""]:
+def wing_structural_mass(model, design: SparDesign, spar: BoxSpar, *, surface: str = "wing",
+                         wing: WingElements | None = None) -> Float[Array, ""]:
     """Mass (kg) of the box spar over the whole wing (both semi-spans of an aircraft; the
-    semi-span of a clamped wing): sum of ``rho A`` times the element lengths. Differentiable."""
-    wing = wing_elements(model, surface)
+    semi-span of a clamped wing): sum of ``rho A`` times the element lengths. Differentiable;
+    ``wing`` as in :func:`apply_design`."""
+    wing = wing_elements(model, surface) if wing is None else wing
     t_s, t_w = thickness(design, wing)
     sec = box_section(spar, t_s, t_w)
     en = np.asarray(model.beam.element_nodes)[np.asarray(wing.indices)]

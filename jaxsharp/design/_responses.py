@@ -16,7 +16,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._eigen import divergence_speed, least_damped_eigenvalue
-from ._parametrization import SparDesign, apply_design
+from ._parametrization import SparDesign, WingElements, apply_design, wing_elements
 from ._section import BoxSpar
 
 __all__ = ["TrimResponse", "trim_response", "clamped_hale_wing", "wing_divergence_speed",
@@ -82,10 +82,11 @@ def wing_divergence_speed(wing, design: SparDesign, spar: BoxSpar) -> Float[Arra
 
 
 @eqx.filter_jit
-def _clamped_system(wing, speed, design, spar, settings, q0):
+def _clamped_system(wing, elements, speed, design, spar, settings, q0):
     from ..linear import linearize_clamped_wing
 
-    return linearize_clamped_wing(apply_design(wing, design, spar), speed, settings, q=q0)
+    return linearize_clamped_wing(apply_design(wing, design, spar, wing=elements), speed,
+                                  settings, q=q0)
 
 
 class ClampedWingFlutter(eqx.Module):
@@ -103,6 +104,7 @@ class ClampedWingFlutter(eqx.Module):
     wing: object
     settings: object
     q0: Array
+    elements: WingElements
 
     def __init__(self, wing, *, wake_chords: float = 8.0):
         from ..beam import reference_state
@@ -117,11 +119,16 @@ class ClampedWingFlutter(eqx.Module):
         self.settings = CoupledSettings(free_flying=False, m_wake=max(int(round(wake_chords * m)),
                                                                       2), wake=FrozenWake())
         self.q0 = reference_state(wing.beam)
+        self.elements = wing_elements(wing)
 
     def system(self, speed, params):
         """The linear model at ``speed`` (m/s) of the wing with ``params = (design, spar)``."""
         design, spar = params
-        return _clamped_system(self.wing, speed, design, spar, self.settings, self.q0)
+        # a strong float64 speed: flutter_speed passes Python floats (weakly typed) and its
+        # callbacks strong arrays; one compiled program (and one of its jvp) for both
+        speed = jnp.asarray(speed, jnp.float64)
+        return _clamped_system(self.wing, self.elements, speed, design, spar, self.settings,
+                               self.q0)
 
     def __call__(self, design: SparDesign, spar: BoxSpar, speed_guess: float,
                  s_guess: complex | None = None):
@@ -145,10 +152,10 @@ class ClampedWingFlutter(eqx.Module):
 
 
 @eqx.filter_jit
-def _aircraft_system(model, design, spar, trim_solution, u_inf, dt, settings):
+def _aircraft_system(model, elements, design, spar, trim_solution, u_inf, dt, settings):
     from ..linear._aircraft import _linearize_at_trim
 
-    m = apply_design(model, design, spar)
+    m = apply_design(model, design, spar, wing=elements)
     ss, _, _, _ = _linearize_at_trim(m, trim_solution, u_inf, dt, settings, False, True, True)
     return ss
 
@@ -187,7 +194,8 @@ def aircraft_least_damped(model, design: SparDesign, spar: BoxSpar, u_inf, *, m_
     m = apply_design(model, design, spar)
     sol = trim(m, u_inf)
     dt = _panel_dt(model, u_inf)
-    ss = _aircraft_system(model, design, spar, sol, u_inf, dt, _aircraft_settings(model, m_wake))
+    ss = _aircraft_system(model, wing_elements(model), design, spar, sol, u_inf, dt,
+                          _aircraft_settings(model, m_wake))
     limit = float(0.5 * np.pi / float(jax.lax.stop_gradient(dt))) if max_abs_imag is None \
         else float(max_abs_imag)
     return least_damped_eigenvalue(ss.A, ss.E, ss.dt, min_abs_s=min_abs_s, max_abs_imag=limit)
