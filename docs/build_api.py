@@ -22,7 +22,8 @@ from pathlib import Path
 
 PACKAGES = ("jaxsharp.beam", "jaxsharp.uvlm", "jaxsharp.rigid", "jaxsharp.gust", "jaxsharp.control",
             "jaxsharp.rotation", "jaxsharp.coupled", "jaxsharp.linear", "jaxsharp.encounter",
-            "jaxsharp.io", "jaxsharp.cases", "jaxsharp.results", "jaxsharp.conventions")
+            "jaxsharp.design", "jaxsharp.io", "jaxsharp.cases", "jaxsharp.results",
+            "jaxsharp.conventions")
 """The documented packages, in the order of the dependencies."""
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "api.md"

@@ -207,9 +207,14 @@ def _baseline_thickness():
     return tuple(float(v) for v in np.exp(x))
 
 
-HALE_BASELINE_SKIN_M, HALE_BASELINE_WEB_M = _baseline_thickness()
-"""Baseline skin and web thicknesses (m) of :func:`hale_spar`: those at which the box has the hale
-wing's GJ = 2e4 and EI_flap = 4e4 N m^2 exactly (0.793 mm skins, 0.796 mm webs)."""
+_BASELINE = _baseline_thickness()
+HALE_BASELINE_SKIN_M = _BASELINE[0]
+"""Baseline skin thickness (m) of :func:`hale_spar`, 0.793 mm: with
+:data:`HALE_BASELINE_WEB_M` the box has the hale wing's GJ = 2e4 and EI_flap = 4e4 N m^2
+exactly."""
+HALE_BASELINE_WEB_M = _BASELINE[1]
+"""Baseline web thickness (m) of :func:`hale_spar`, 0.796 mm (with
+:data:`HALE_BASELINE_SKIN_M`)."""
 
 
 def hale_spar(**overrides) -> BoxSpar:
