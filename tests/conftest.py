@@ -3,6 +3,7 @@
 import ctypes
 import gc
 import os
+import time
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # OpenBLAS threads spin while waiting and stall small LU factorizations on a busy 2-core machine
@@ -69,3 +70,24 @@ def _libc():
 
 
 _LIBC = _libc()
+
+
+_TIMES = os.environ.get("JAXSHARP_TEST_TIMES")
+_WORKER = os.environ.get("PYTEST_XDIST_WORKER", "main")
+
+
+def pytest_configure(config):
+    global _TIMES
+    # under xdist the controller sees every report again: only the workers write
+    if _WORKER == "main" and (config.getoption("numprocesses", None) or 0):
+        _TIMES = None
+
+
+def pytest_runtest_logreport(report):
+    """With ``JAXSHARP_TEST_TIMES=FILE``, append each test phase's duration (s) to FILE as it
+    ends, with the wall-clock end time and the xdist worker (a profile of the suite that
+    survives a run cut short, unlike ``--durations``)."""
+    if _TIMES and report.when in ("setup", "call", "teardown"):
+        with open(_TIMES, "a") as f:
+            f.write(f"{time.time():.1f}\t{_WORKER}\t{report.duration:.2f}\t{report.when}\t"
+                    f"{report.outcome}\t{report.nodeid}\n")
