@@ -1387,7 +1387,7 @@ def design_result(name: str, *, u_inf: float | None = None, n_wing: int = 8, n_t
          f"clamped wing {wing_elements} x {wing_chordwise} panels, "
          f"{'flutter and ' if flutter else ''}divergence >= {flutter_margin:g} U, tip <= "
          f"{tip_deflection_max:g} m (compiles take minutes on a small CPU)")
-    check_mesh = {"n_wing": 16, "n_tail": 4, "n_fin": 2, "n_fuselage": 5, "m_chordwise": 2}
+    check_mesh = {"n_wing": 16, "n_tail": 2, "n_fin": 1, "n_fuselage": 2, "m_chordwise": 2}
     res = optimize(model, wing, hale_spar(), hale_baseline_design(n_coefficients), u_inf=speed,
                    flutter=flutter, flutter_margin=flutter_margin,
                    tip_deflection_max=tip_deflection_max, min_gauge_m=1e-3 * min_gauge_mm,
