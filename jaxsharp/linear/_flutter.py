@@ -169,7 +169,7 @@ def _solve_host(system_fn, speed_guess, s_guess, tol, max_iter, params):
     speed = float(speed_guess)
     s_cur = complex(s_guess) if s_guess is not None else None
     for _ in range(int(max_iter)):
-        sys = system_fn(jnp.asarray(speed), params)
+        sys = system_fn(jnp.asarray(speed, jnp.float64), params)
         A, E, dt = np.asarray(sys.A), np.asarray(sys.E), float(sys.dt)
         if s_cur is None:
             eg = eigen(sys)
@@ -191,15 +191,17 @@ def _solve_host(system_fn, speed_guess, s_guess, tol, max_iter, params):
         z0 = np.exp(s_cur * dt)
         z, v, w = left_right_vectors(A, E, z0)
         s_val = np.log(z) / dt
-        ds_dv = complex(_eig_derivative(system_fn, jnp.asarray(speed), params, jnp.asarray(z),
-                                        jnp.asarray(v), jnp.asarray(w), jnp.asarray(1.0),
+        # strong float64 speed and tangent (as the jvp rule's): one compiled jvp, not two
+        ds_dv = complex(_eig_derivative(system_fn, jnp.asarray(speed, jnp.float64), params,
+                                        jnp.asarray(z), jnp.asarray(v), jnp.asarray(w),
+                                        jnp.ones((), jnp.float64),
                                         jax.tree_util.tree_map(jnp.zeros_like, params)))
         step = -s_val.real / ds_dv.real
         speed += step
         s_cur = s_val + ds_dv * step
         if abs(step) <= tol * max(abs(speed), 1.0):
             break
-    sys = system_fn(jnp.asarray(speed), params)
+    sys = system_fn(jnp.asarray(speed, jnp.float64), params)
     z, v, w = left_right_vectors(np.asarray(sys.A), np.asarray(sys.E),
                                  np.exp(s_cur * float(sys.dt)))
     return (np.asarray(speed, np.float64), np.asarray(z, np.complex128),

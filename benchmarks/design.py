@@ -1,0 +1,110 @@
+"""Structural-design benchmark (issue 13): the cost of one full gradient of the design study's
+constraints against one evaluation of them, and the whole optimisation's wall time, in one run.
+
+Run: ``.venv/bin/python benchmarks/design.py [--no-flutter] [--repeats 3] [--iterations 30]``.
+
+The design study of :func:`jaxsharp.design.optimize` on the small hale mesh (8 wing elements,
+M = 1) and the 4-element clamped wing (M = 4 for flutter, 8-chord frozen wake): 4 design
+variables (log-linear skin and web laws). Each row: compile (first call minus a steady call),
+the median steady wall time of ``--repeats`` calls (``block_until_ready``), and the steady cost
+relative to one evaluation of the same response. The gradient rows are what SLSQP asks for:
+the mass by ``jax.grad``; the trim by ``jax.jacfwd`` (implicit function theorem: 4 tangent
+solves on one factorisation-free GMRES each); the divergence speed by ``jax.grad`` through the
+eigenvalue perturbation; the flutter speed by one ``jax.jvp`` per variable (implicit function
+theorem on Re s(V) = 0, a jvp of the jacfwd linearization each). The last row is the whole
+``optimize`` call (its compiles are cached by then).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+def _timed(fn, repeats):
+    import jax
+
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - t0)
+    steady = statistics.median(times)
+    return max(first - steady, 0.0), steady
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--no-flutter", action="store_true",
+                   help="leave the flutter constraint out (its jvp compiles for minutes)")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--iterations", type=int, default=30)
+    args = p.parse_args()
+
+    import jax
+
+    from jaxsharp.cases import HALE_SPEED, hale
+    from jaxsharp.design import (
+        DesignProblem,
+        clamped_hale_wing,
+        hale_baseline_design,
+        hale_spar,
+        optimize,
+    )
+
+    flutter = not args.no_flutter
+    aircraft = hale(n_wing=8, n_tail=2, n_fin=1, n_fuselage=2, m_chordwise=1)
+    wing = clamped_hale_wing(n_elements=4, m_chordwise=4)
+    spar, d0 = hale_spar(), hale_baseline_design(2)
+    t0 = time.perf_counter()
+    prob = DesignProblem(aircraft, wing, spar, d0, u_inf=HALE_SPEED, flutter=flutter)
+    setup = time.perf_counter() - t0
+    x = d0.to_vector()
+
+    rows = []
+
+    def row(name, value, grad):
+        c_v, s_v = _timed(value, args.repeats)
+        c_g, s_g = _timed(grad, args.repeats)
+        rows.append((name, c_v, s_v, c_g, s_g))
+
+    row("wing mass", lambda: prob.mass(x), lambda: jax.grad(prob.mass)(x))
+    row("trim", lambda: prob.trim(x).tip_deflection,
+        lambda: jax.jacfwd(lambda y: prob.trim(y).tip_deflection)(x))
+    row("divergence speed", lambda: prob.divergence(x), lambda: jax.grad(prob.divergence)(x))
+    if flutter:
+        row("flutter speed", lambda: prob.flutter_point(x).speed_m_s,
+            lambda: prob.flutter_gradient(x))
+    all_v = sum(r[2] for r in rows)
+    all_g = sum(r[4] for r in rows)
+
+    t0 = time.perf_counter()
+    res = optimize(aircraft, wing, spar, d0, u_inf=HALE_SPEED, flutter=flutter,
+                   max_iter=args.iterations)
+    wall = time.perf_counter() - t0
+
+    print(f"design study: {d0.n_variables} variables, aircraft {aircraft.beam.n_elements} "
+          f"elements, clamped wing {wing.beam.n_elements} elements x "
+          f"{wing.surfaces[0].shape[0]} panels; setup (flutter sweep) {setup:.1f} s; "
+          f"{jax.devices()[0].platform}, medians of {args.repeats}")
+    print(f"{'response':20} {'compile (s)':>11} {'eval (s)':>10} {'grad compile':>12} "
+          f"{'grad (s)':>10} {'grad / eval':>11}")
+    for name, c_v, s_v, c_g, s_g in rows:
+        print(f"{name:20} {c_v:11.2f} {s_v:10.4f} {c_g:12.2f} {s_g:10.4f} {s_g / s_v:11.2f}")
+    print(f"{'all constraints':20} {'':11} {all_v:10.4f} {'':12} {all_g:10.4f} "
+          f"{all_g / all_v:11.2f}")
+    print(f"optimisation: {res.n_iterations} SLSQP iterations, {res.n_evaluations} evaluations, "
+          f"{res.n_gradients} gradients, wall {wall:.1f} s; box mass "
+          f"{res.baseline_wing_mass_kg:.3f} -> {res.wing_mass_kg:.3f} kg, active "
+          f"{', '.join(res.active) or 'none'} ({res.message})")
+
+
+if __name__ == "__main__":
+    main()
