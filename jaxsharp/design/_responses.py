@@ -185,8 +185,10 @@ def aircraft_least_damped(model, design: SparDesign, spar: BoxSpar, u_inf, *, m_
     Differentiable in ``design``/``spar``: the trim by the implicit function theorem, the
     linearization by forward-over-forward autodiff (a jvp of the ``jax.jacfwd`` of the coupled
     step), the eigenvalue by perturbation (:func:`least_damped_eigenvalue`). Cost: the jvp of the
-    aircraft linearization compiles for several minutes even on the small mesh (measured in
-    tests/test_design.py, slow), then one derivative direction costs about one linearization.
+    aircraft linearization is the heaviest compile of the package: on the small mesh it ran for
+    over 25 min on a loaded 2-core, 24 GB machine without finishing (the slow test in
+    tests/test_design.py has not yet run to the end); once compiled, one derivative direction
+    costs about one linearization.
     """
     from ..coupled import trim
 
@@ -234,7 +236,8 @@ def peak_gust_rbm(model, design: SparDesign, spar: BoxSpar, u_inf, *, intensity,
     Differentiable in ``design`` through the trim (implicit function theorem), the
     linearization (jvp of a ``jax.jacfwd``) and the linear march; the peak is a max over time
     steps (differentiable where the maximum is attained at one step). Cost: like
-    :func:`aircraft_least_damped` plus the march; compile-heavy (minutes, slow tests).
+    :func:`aircraft_least_damped` plus the march; its slow test's compile ran out of memory
+    (LLVM) on the shared 24 GB test machine, so its gradient check is still to be measured.
     """
     from ..encounter import critical_gust_length, linear_encounter, one_minus_cosine, peak
 
