@@ -39,6 +39,7 @@ from ._static import TRIM_MAX_ALPHA as TRIM_MAX_ALPHA
 from ._static import StaticAeroelasticSolution as StaticAeroelasticSolution
 from ._static import TrimSolution as TrimSolution
 from ._static import WingSummary as WingSummary
+from ._static import divergence_matrices as divergence_matrices
 from ._static import divergence_sweep as divergence_sweep
 from ._static import freestream_a as freestream_a
 from ._static import gravity_in_a as gravity_in_a

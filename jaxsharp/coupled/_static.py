@@ -441,8 +441,10 @@ def divergence_sweep(model: AeroelasticModel, speeds, alpha, **kwargs):
 
 
 @eqx.filter_jit
-def _divergence_matrices(model):
-    """``(K, K_a)`` on the free DOFs at the reference state (:func:`static_divergence_speed`)."""
+def divergence_matrices(model: AeroelasticModel):
+    """``(K, K_a)`` on the free DOFs of a clamped ``model`` at its reference state: the
+    structural tangent stiffness and the aerodynamic stiffness per unit ``U^2``
+    (:func:`static_divergence_speed`, whose ``J(U) = K - U^2 K_a``)."""
     q0 = reference_state(model.beam)
     free = free_dofs(model.beam)
     zero_c, zero_p, zero_g = jnp.zeros(model.n_controls), jnp.zeros(model.n_thrust), jnp.zeros(3)
@@ -473,7 +475,7 @@ def static_divergence_speed(model: AeroelasticModel):
     """
     if model.free_flying:
         raise ValueError("static_divergence_speed: the model is free-flying (clamped wings only).")
-    k_s, k_a = _divergence_matrices(model)
+    k_s, k_a = divergence_matrices(model)
     lam = np.linalg.eigvals(np.linalg.solve(np.asarray(k_s), np.asarray(k_a)))
     ok = (np.abs(lam.imag) <= 1e-9 * np.abs(lam)) & (lam.real > 0)
     lam_real = lam.real[ok]

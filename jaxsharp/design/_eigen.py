@@ -68,11 +68,11 @@ def divergence_speed(model):
     right eigenvectors (module docstring), so ``jax.grad`` / ``jax.jacfwd`` of ``U_D`` cost the
     reverse / forward derivative of the two Jacobians.
     """
-    from ..coupled._static import _divergence_matrices  # the matrices of static_divergence_speed
+    from ..coupled import divergence_matrices  # the matrices of static_divergence_speed
 
     if model.free_flying:
         raise ValueError("divergence_speed: the model is free-flying (clamped wings only).")
-    k_s, k_a = _divergence_matrices(model)
+    k_s, k_a = divergence_matrices(model)
     return 1.0 / jnp.sqrt(largest_real_generalized_eigenvalue(k_a, k_s))
 
 

@@ -153,10 +153,10 @@ class ClampedWingFlutter(eqx.Module):
 
 @eqx.filter_jit
 def _aircraft_system(model, elements, design, spar, trim_solution, u_inf, dt, settings):
-    from ..linear._aircraft import _linearize_at_trim
+    from ..linear import linearize_at_trim
 
     m = apply_design(model, design, spar, wing=elements)
-    ss, _, _, _ = _linearize_at_trim(m, trim_solution, u_inf, dt, settings, False, True, True)
+    ss, _, _, _ = linearize_at_trim(m, trim_solution, u_inf, dt, settings, False, True, True)
     return ss
 
 

@@ -15,6 +15,7 @@ free-flying aircraft.
 from ._aircraft import AircraftLinearization as AircraftLinearization
 from ._aircraft import aircraft_stability as aircraft_stability
 from ._aircraft import kinetic_energy_scales as kinetic_energy_scales
+from ._aircraft import linearize_at_trim as linearize_at_trim
 from ._aircraft import linearize_trimmed_aircraft as linearize_trimmed_aircraft
 from ._coupled import coupled_equilibrium as coupled_equilibrium
 from ._coupled import coupled_outputs as coupled_outputs

@@ -89,8 +89,12 @@ def kinetic_energy_scales(model, system: DescriptorStateSpace, state) -> Float[A
 
 
 @eqx.filter_jit
-def _linearize_at_trim(model, trim_solution, u_inf, dt, settings, check_equilibrium, gust,
-                       internal_loads):
+def linearize_at_trim(model, trim_solution, u_inf, dt, settings, check_equilibrium, gust,
+                      internal_loads):
+    """The traced core of :func:`linearize_trimmed_aircraft` (jittable, no trim, no selection):
+    ``(system, state, equilibrium residual (2,) or NaN, mode scales)`` of ``model`` at the
+    ``trim_solution``, speed ``u_inf`` (m/s), step ``dt`` (s) and ``CoupledSettings``; the
+    static flags ``check_equilibrium``, ``gust`` and ``internal_loads`` as there."""
     from ..coupled import trimmed_initial_state
 
     state = trimmed_initial_state(model, trim_solution, dt, settings, u_inf)
@@ -151,7 +155,7 @@ def linearize_trimmed_aircraft(model, u_inf, *, m_wake: int, dt=None, trim_solut
     # one compiled program per mesh, wake and coupling: the gust inputs and the element loads
     # are always linearized (the gust columns add ~15 % to the run on the full aircraft, a
     # second program would add its whole compile) and dropped here when not asked for
-    ss, state, res, scales = _linearize_at_trim(model, trim_solution, u_inf, dt, settings,
+    ss, state, res, scales = linearize_at_trim(model, trim_solution, u_inf, dt, settings,
                                                 bool(check_equilibrium), True, True)
     if not gust:
         ss = ss.select(inputs=np.array([i for i, n in enumerate(ss.inputs.names)
