@@ -19,25 +19,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import time
 
+from gusts import _timed  # the same compile/steady timer (benchmarks/ is on sys.path)
+
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-
-def _timed(fn, repeats):
-    import jax
-
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn())
-    first = time.perf_counter() - t0
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - t0)
-    steady = statistics.median(times)
-    return max(first - steady, 0.0), steady
 
 
 def main() -> None:
