@@ -77,12 +77,20 @@ def test_elementwise_jacobian_matches_jacfwd(free_flying):
     layout = bd._layout(model, settings)
     x = bd._unknowns(layout, state) + 0.1 * jnp.sin(jnp.arange(layout.n))
     fn = lambda y: bd._step_residual(y, model, state, loads, dt, settings, gravity)  # noqa: E731
-    jac = bd._step_jacobian(x, model, state, loads, dt, settings, gravity)[1]
-    ref = jax.jacfwd(fn)(x)
+
+    # one program for both matrices (eager, the third-order jacfwd dispatches op by op: minutes)
+    @jax.jit
+    def both(y):
+        q_ddot, nu_dot = bd._split_unknowns(layout, state, y)
+        state_next = eqx.tree_at(lambda s: (s.q_ddot, s.v_a_dot, s.w_a_dot), state,
+                                 (q_ddot, nu_dot[:3], nu_dot[3:]))
+        return (bd.newmark_tangent(model, state, loads, dt, settings, gravity, state_next),
+                jax.jacfwd(fn)(y))
+
+    jac, ref = both(x)
     np.testing.assert_allclose(jac, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
-    np.testing.assert_allclose(bd.newmark_tangent(model, state, loads, dt, settings, gravity),
-                               jax.jacfwd(fn)(bd._unknowns(layout, state)), rtol=1e-10,
-                               atol=1e-10 * np.abs(ref).max())
+    tangent, ref0 = both(bd._unknowns(layout, state))
+    np.testing.assert_allclose(tangent, ref0, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
 
 
 def test_step_satisfies_residual_and_linearises():
@@ -93,13 +101,17 @@ def test_step_satisfies_residual_and_linearises():
     state = vibrating_spinning_state(model, settings)
     loads = loaded(model)
     gravity = jnp.array([0.0, 0.0, -9.81])
-    nxt = bd.newmark_step(model, state, loads, 0.02, settings, gravity)
-    res = bd.newmark_residual(model, nxt, state, loads, 0.02, settings, gravity)
-    flat, unravel = jax.flatten_util.ravel_pytree(res)
+
+    @jax.jit  # one program (eager, the residual's jacfwd dispatches op by op: minutes)
+    def run(state):
+        nxt = bd.newmark_step(model, state, loads, 0.02, settings, gravity)
+        x_next, unravel = jax.flatten_util.ravel_pytree(nxt)
+        residual = lambda x: jax.flatten_util.ravel_pytree(bd.newmark_residual(  # noqa: E731
+            model, unravel(x), state, loads, 0.02, settings, gravity))[0]
+        return x_next, residual(x_next), jax.jacfwd(residual)(x_next)
+
+    x_next, flat, e = run(state)
     assert np.abs(flat).max() < 1e-7
-    x_next, unravel = jax.flatten_util.ravel_pytree(nxt)
-    e = jax.jacfwd(lambda x: jax.flatten_util.ravel_pytree(bd.newmark_residual(
-        model, unravel(x), state, loads, 0.02, settings, gravity))[0])(x_next)
     assert e.shape == (x_next.size, x_next.size) and np.all(np.isfinite(e))
 
 
@@ -119,25 +131,31 @@ def _first_flap_mode(model):
     return np.sqrt(w2[0]), phi
 
 
-def _flap_run(alpha, n_steps, amp=1e-4):
+def _flap_run(alpha, n_steps, amp=1e-4, stiffness_damping=(None,)):
     # Patil wing (8 elements), axial/shear stiffness 1e7 N (high enough not to matter, low
     # enough for round-off; 1e9 N makes the undamped nonlinear trapezoidal rule drift).
+    # One run per structural damping value c_s, all through one compiled march (c_s traced).
     model = bm.patil_wing_beam(8, ea=1e7, ga=1e7)
     omega, phi = _first_flap_mode(model)
     q = bm.from_free(model, bm.to_free(model, bm.reference_state(model)) + amp * phi)
-    settings = bd.Newmark(alpha)
-    state = bd.initial_state(model, settings, q=q)
     dt = 2 * np.pi / omega / 40
-    sol = jax.jit(lambda s: bd.simulate(model, s, bm.zero_loads(model), dt, n_steps,
-                                        settings))(state)
-    return model, omega, dt, sol
+    march = jax.jit(lambda s, settings: bd.simulate(model, s, bm.zero_loads(model), dt,
+                                                    n_steps, settings))
+    sols = []
+    for c_s in stiffness_damping:
+        settings = bd.Newmark(alpha, c_s)
+        sols.append(march(bd.initial_state(model, settings, q=q), settings))
+    return model, omega, dt, sols if len(sols) > 1 else sols[0]
 
 
-def test_clamped_flap_period_matches_newmark_frequency():
+_C_S = 0.04 / 2.2431  # s: Kelvin-Voigt c_s for a 2 % damping ratio of the first flap mode
+
+
+def test_clamped_flap_period_and_structural_damping_match_newmark():
     # Linear average acceleration has the exact discrete frequency 2/dt atan(omega dt / 2) and
     # no amplitude error; the tip deflection (1e-4 m, linear regime) must oscillate with that
     # period. Zero crossings by linear interpolation: error << 1e-5 relative.
-    model, omega, dt, sol = _flap_run(0.0, 120)
+    model, omega, dt, (sol, damped) = _flap_run(0.0, 120, stiffness_damping=(0.0, _C_S))
     assert omega == pytest.approx(2.243, rel=0.02)  # Patil clamped first flap mode (analytic)
     z = np.asarray(sol.states.q[:, -1, 2])
     t = np.asarray(sol.ts)
@@ -149,6 +167,23 @@ def test_clamped_flap_period_matches_newmark_frequency():
     energy = jax.vmap(lambda s: bd.total_energy(model, s))(sol.states)
     # undamped linear: amplitude conserved (energy to 1e-6 relative)
     assert np.abs(energy / energy[0] - 1).max() < 1e-6
+
+    # Kelvin-Voigt damping c_s K q_dot is stiffness-proportional: the first mode stays a mode,
+    # with damping ratio zeta = c_s omega / 2 (2 % here). Average acceleration is the
+    # trapezoidal rule on (eta, eta_dot), so the tip follows the Cayley map of the modal
+    # equation eta'' + c_s omega^2 eta' + omega^2 eta = 0 exactly, step by step: bound 1e-6 of
+    # the amplitude (geometric nonlinearity at 1e-4 m on the 16 m wing; measured 4.0e-9).
+    a = np.array([[0.0, 1.0], [-omega**2, -_C_S * omega**2]])
+    step = np.linalg.solve(np.eye(2) - 0.5 * dt * a, np.eye(2) + 0.5 * dt * a)
+    eta = [np.array([z[0], 0.0])]
+    for _ in range(len(z) - 1):
+        eta.append(step @ eta[-1])
+    z_damped = np.asarray(damped.states.q[:, -1, 2])
+    err = np.abs(z_damped - np.array(eta)[:, 0]).max() / z[0]
+    print(f"Kelvin-Voigt damping (zeta {0.5 * _C_S * omega:.4f}): tip error {err:.2e} of the "
+          f"amplitude, decay to {z_damped[-1] / z[0]:.3f} over 3 periods")
+    assert abs(z_damped[-40:]).max() < 0.85 * z[0]  # it decays: exp(-2 pi 0.02 2) = 0.78
+    assert err < 1e-6
 
 
 @pytest.mark.slow  # compile + run ~2-5 min on the shared 2-core machine
@@ -370,8 +405,9 @@ def test_forward_mode_through_the_step_matches_finite_differences():
                                settings)[0]
         return nxt.q[-1, 2]
 
-    f = jax.jit(tip)
-    jac = jax.jit(jax.jacfwd(tip))(state.q_dot)
+    # one program for the value and its jacfwd (evaluated at the three points)
+    f = jax.jit(jax.jacfwd(lambda qd: (tip(qd), tip(qd)), has_aux=True))
+    jac = f(state.q_dot)[0]
     h, k = 1e-6, (2, 3)
-    fd = (f(state.q_dot.at[k].add(h)) - f(state.q_dot.at[k].add(-h))) / (2 * h)
+    fd = (f(state.q_dot.at[k].add(h))[1] - f(state.q_dot.at[k].add(-h))[1]) / (2 * h)
     np.testing.assert_allclose(jac[k], fd, rtol=1e-5)

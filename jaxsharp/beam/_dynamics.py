@@ -59,6 +59,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float, Int
 
 from .. import results
+from .._jit import jit_entry
 from ..rigid import position_g_step, quat_ga_step
 from ..rotation import crv_rescale, quat_to_dcm
 from ._energy import (
@@ -110,8 +111,12 @@ class Newmark(eqx.Module):
 
     - ``numerical_damping`` alpha (dimensionless, >= 0): ``gamma = 1/2 + alpha``,
       ``beta = (1 + alpha)^2 / 4``; 0 = average acceleration (no numerical dissipation).
-    - ``stiffness_damping`` c_s (s, >= 0): Kelvin-Voigt structural damping, damping forces
-      ``c_s d/dt(dU/dq) = c_s K(q) q_dot`` (stiffness-proportional, Rayleigh-like).
+    - ``stiffness_damping`` c_s (s, >= 0) or None (the default): Kelvin-Voigt structural
+      damping, damping forces ``c_s d/dt(dU/dq) = c_s K(q) q_dot`` (stiffness-proportional,
+      Rayleigh-like; modal damping ratio ``c_s omega / 2``). None leaves the term out of the
+      compiled step altogether (its exact Newton matrix is a third derivative of the strain
+      energy: about a third of the element kernel's compile time); a number, 0.0 included, is a
+      traced leaf, so a sweep over c_s compiles once.
     Static: ``free_flying`` (rigid-body equations on), ``reference_node`` (clamped to A in free
     flight), ``max_newton_steps``, ``tolerance`` (Newton stops when the update of every
     displacement ``beta dt^2 |d q_ddot|`` is below ``tolerance`` times the structure's size for
@@ -121,7 +126,7 @@ class Newmark(eqx.Module):
     """
 
     numerical_damping: Float[Array, ""]
-    stiffness_damping: Float[Array, ""]
+    stiffness_damping: Float[Array, ""] | None
     free_flying: bool = eqx.field(static=True)
     reference_node: int = eqx.field(static=True)
     max_newton_steps: int = eqx.field(static=True)
@@ -129,11 +134,13 @@ class Newmark(eqx.Module):
     throw: bool = eqx.field(static=True)
     full_newton: bool = eqx.field(static=True)
 
-    def __init__(self, numerical_damping: ArrayLike = 0.0, stiffness_damping: ArrayLike = 0.0, *,
+    def __init__(self, numerical_damping: ArrayLike = 0.0,
+                 stiffness_damping: ArrayLike | None = None, *,
                  free_flying: bool = False, reference_node: int = 0, max_newton_steps: int = 20,
                  tolerance: float = 1e-9, throw: bool = True, full_newton: bool = True):
         self.numerical_damping = jnp.asarray(numerical_damping, jnp.float64)
-        self.stiffness_damping = jnp.asarray(stiffness_damping, jnp.float64)
+        self.stiffness_damping = (None if stiffness_damping is None
+                                  else jnp.asarray(stiffness_damping, jnp.float64))
         self.free_flying = bool(free_flying)
         self.reference_node = int(reference_node)
         self.max_newton_steps = int(max_newton_steps)
@@ -144,6 +151,8 @@ class Newmark(eqx.Module):
     def __check_init__(self):
         for name in ("numerical_damping", "stiffness_damping"):
             x = getattr(self, name)
+            if x is None:
+                continue
             if x.shape != ():
                 raise ValueError(f"Newmark.{name} must be a scalar, got shape {x.shape}.")
             if not isinstance(x, jax.core.Tracer) and not float(x) >= 0.0:
@@ -364,23 +373,26 @@ def _step_residual(x, model, state, loads, dt, settings, gravity_g):
     return jnp.concatenate(parts)
 
 
-def _step_jacobian(x, model, state, loads, dt, settings, gravity_g):
+def _step_jacobian(x, model, state, loads, dt, settings, gravity_g, mass_only=False):
     """``(residual, d residual / dx)`` (layout.n,), (layout.n, layout.n) of the step in the
     unknown accelerations ``x``: the Newmark effective matrix ``M + gamma dt C + beta dt^2 K``
     with the rigid-body coupling (and, in free flight with ``gravity_g``, the change of gravity
-    in A with the attitude), assembled element by element (``_eom.eom_jacobian``)."""
+    in A with the attitude), assembled element by element (``_eom.eom_jacobian``).
+    ``mass_only``: the matrix of ``dt = 0`` (the mass matrix, with ``q``, ``q_dot`` and ``nu``
+    not differentiated), for the consistent accelerations."""
     layout = _layout(model, settings)
     q_ddot, nu_dot = _split_unknowns(layout, state, x)
     nxt = _advance(layout, state, q_ddot, nu_dot, dt, settings)
     g_a = _gravity_a(loads, nxt.quat_ga, gravity_g)
     dg = None
-    if gravity_g is not None and layout.n_rigid:
+    if gravity_g is not None and layout.n_rigid and not mass_only:
         def g_of(nud):
             return _gravity_a(loads, _advance(layout, state, q_ddot, nud, dt, settings).quat_ga,
                               gravity_g)
         dg = jax.jacfwd(g_of)(nu_dot)
     c = settings.gamma * dt
-    coefficients = (settings.beta * dt**2, c, 1.0, c, 1.0)
+    coefficients = (0.0, 0.0, 1.0, 0.0, 1.0) if mass_only else (settings.beta * dt**2, c, 1.0, c,
+                                                                    1.0)
     r_q, r_nu = eom_residual(model, loads, nxt.q, nxt.q_dot, nxt.q_ddot, nxt.nu, nxt.nu_dot, g_a,
                              settings.stiffness_damping)
     jac = eom_jacobian(model, loads, nxt.q, nxt.q_dot, nxt.q_ddot, nxt.nu, nxt.nu_dot, g_a,
@@ -552,6 +564,7 @@ def newmark_step(model: BeamModel, state: DynamicState, loads: BeamLoads, dt: Ar
     return nxt
 
 
+@jit_entry
 def newmark_residual(model: BeamModel, state_next: DynamicState, state: DynamicState,
                      loads: BeamLoads, dt: ArrayLike, settings: Newmark,
                      gravity_g: Float[Array, "3"] | None = None) -> DynamicState:
@@ -586,6 +599,7 @@ def newmark_residual(model: BeamModel, state_next: DynamicState, state: DynamicS
                         res_nud[3:], state_next.quat_ga - quat, state_next.position_g - pos)
 
 
+@jit_entry
 def newmark_tangent(model: BeamModel, state: DynamicState, loads: BeamLoads, dt: ArrayLike,
                     settings: Newmark, gravity_g=None, state_next: DynamicState | None = None
                     ) -> Float[Array, "m m"]:
@@ -637,7 +651,8 @@ def _consistent_accelerations(model, state, loads, settings, gravity_g):
     # dt = 0: the step residual is the equations of motion at this instant, affine in x.
     layout = _layout(model, settings)
     x0 = jnp.zeros(layout.n)
-    r, jac = _step_jacobian(x0, model, state, loads, jnp.zeros(()), settings, gravity_g)
+    r, jac = _step_jacobian(x0, model, state, loads, jnp.zeros(()), settings, gravity_g,
+                            mass_only=True)
     x = -jnp.linalg.solve(jac, r)
     q_ddot, nu_dot = _split_unknowns(layout, state, x)
     return DynamicState(state.q, state.q_dot, q_ddot, state.v_a, state.w_a, nu_dot[:3],
@@ -649,6 +664,7 @@ def _consistent_accelerations(model, state, loads, settings, gravity_g):
 # ------------------------------------------------------------------------------------------------
 
 
+@jit_entry
 def tangent_matrices(model: BeamModel, state: DynamicState, loads: BeamLoads, settings: Newmark,
                      gravity_g=None):
     """``(M, C, K)`` of the equations of motion linearised about ``state`` (seed Eq. 9).
@@ -681,8 +697,10 @@ def damping_matrix(model: BeamModel, q: Float[Array, "n 6"], settings: Newmark,
 
     fixed = model.clamped_nodes if clamped_nodes is None else tuple(clamped_nodes)
     layout = _layout_cached(model.n_nodes, tuple(sorted(fixed)), 0)
-    k = tangent_stiffness(model, zero_loads(model), q)
-    return settings.stiffness_damping * k[np.ix_(layout.dofs, layout.dofs)]
+    k = tangent_stiffness(model, zero_loads(model), q)[np.ix_(layout.dofs, layout.dofs)]
+    if settings.stiffness_damping is None:
+        return jnp.zeros_like(k)
+    return settings.stiffness_damping * k
 
 
 # ------------------------------------------------------------------------------------------------
@@ -742,6 +760,7 @@ def simulate(model: BeamModel, state0: DynamicState,
     return DynamicsSolution(ts, states, stats)
 
 
+@jit_entry
 def total_energy(model: BeamModel, state: DynamicState, gravity_g=None) -> Float[Array, ""]:
     """Kinetic plus strain energy (J); with ``gravity_g`` (3,) m/s^2 also the gravitational
     potential ``-g_g . sum m x_g`` of all masses (positions in G), zero at the origin of G."""
@@ -758,6 +777,7 @@ def total_energy(model: BeamModel, state: DynamicState, gravity_g=None) -> Float
     return t + u + v_grav - m_total * (g_g @ state.position_g)
 
 
+@jit_entry
 def momentum_g(model: BeamModel, state: DynamicState) -> Float[Array, "6"]:
     """Linear momentum (kg m/s) and angular momentum about the origin of G (kg m^2/s), in G:
     ``p_g = C_ga dT/dv_a``, ``h_g = C_ga dT/dw_a + position_g x p_g``."""

@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._jit import jit_entry
 from ..rotation import (
     crv_tangent,
     crv_to_dcm,
@@ -110,18 +111,20 @@ def _nodal_omega_a(q_node, q_dot_node):
 
 
 def _element_kinetic_energy(qe, qe_dot, v_a, w_a, frame_ab, length, mass):
-    om1 = _nodal_omega_a(qe[0], qe_dot[0])
-    om2 = _nodal_omega_a(qe[1], qe_dot[1])
-    total = 0.0
-    for s, c_ab in _gauss_frames(qe, frame_ab):
-        r = (1 - s) * qe[0, :3] + s * qe[1, :3]
-        r_dot = (1 - s) * qe_dot[0, :3] + s * qe_dot[1, :3]
-        om = (1 - s) * om1 + s * om2
+    om = jax.vmap(_nodal_omega_a)(qe, qe_dot)  # (2, 3)
+    phi_n = _relative_rotation_a(qe[0, 3:], qe[1, 3:])
+    c1 = crv_to_dcm(qe[0, 3:])
+
+    def at(s):
+        c_ab = c1 @ crv_to_dcm(s * phi_n) @ frame_ab
+        w = jnp.stack([1 - s, s])
+        r, r_dot, om_s = w @ qe[:, :3], w @ qe_dot[:, :3], w @ om
         vel_b = c_ab.T @ (v_a + jnp.cross(w_a, r) + r_dot)
-        omega_b = c_ab.T @ (w_a + om)
+        omega_b = c_ab.T @ (w_a + om_s)
         vw = jnp.concatenate([vel_b, omega_b])
-        total = total + 0.5 * (0.5 * length) * vw @ mass @ vw
-    return total
+        return vw @ mass @ vw
+
+    return 0.25 * length * jnp.sum(jax.vmap(at)(jnp.asarray(_GAUSS, qe.dtype)))
 
 
 def _mass_moments(mass):
@@ -342,6 +345,7 @@ def _residual_and_tangent(model: BeamModel, loads: BeamLoads, q: Float[Array, "n
     return res, tangent
 
 
+@jit_entry
 def tangent_stiffness(model: BeamModel, loads: BeamLoads, q: Float[Array, "n 6"]
                       ) -> Float[Array, "6n 6n"]:
     """``d(internal - external)/dq`` (6n, 6n), DOF order ``q.reshape(-1)``: element Hessians of
@@ -350,6 +354,7 @@ def tangent_stiffness(model: BeamModel, loads: BeamLoads, q: Float[Array, "n 6"]
     return _residual_and_tangent(model, loads, q)[1]
 
 
+@jit_entry
 def mass_matrix(model: BeamModel, q: Float[Array, "n 6"]) -> Float[Array, "6n 6n"]:
     """``d^2 T / d q_dot^2`` (6n, 6n) at ``q`` with zero rigid-body velocity, element-wise."""
     n_dof = 6 * model.n_nodes

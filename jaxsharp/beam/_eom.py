@@ -68,9 +68,10 @@ def _element_eom(qe, qe_dot, qe_ddot, nu, nu_dot, data):
     frame, length, mass, stiffness, strain_ref, c_s = data
     kinetic = lambda a, b, v, w: _element_kinetic_energy(a, b, v, w, frame, length, mass)
     r_q, r_nu = _inertial(kinetic, qe, qe_dot, qe_ddot, nu, nu_dot)
-    grad_u = jax.grad(_element_strain_energy)
-    f_int, f_int_dot = jax.jvp(lambda x: grad_u(x, strain_ref, frame, length, stiffness),
-                               (qe,), (qe_dot,))
+    grad_u = lambda x: jax.grad(_element_strain_energy)(x, strain_ref, frame, length, stiffness)
+    if c_s is None:  # no structural damping: the term is not traced (Newmark.stiffness_damping)
+        return r_q + grad_u(qe), r_nu
+    f_int, f_int_dot = jax.jvp(grad_u, (qe,), (qe_dot,))
     return r_q + f_int + c_s * f_int_dot, r_nu
 
 
@@ -105,7 +106,8 @@ def _nodal_eom(qn, gravity_a, data):
 def _groups(model, loads, stiffness_damping):
     """[(node index (m, k) numpy, kernel, data pytree with leading axis m, uses gravity)]."""
     strain_ref, lengths = _element_data(model)
-    c_s = jnp.broadcast_to(stiffness_damping, lengths.shape)
+    c_s = None if stiffness_damping is None else jnp.broadcast_to(stiffness_damping,
+                                                                    lengths.shape)
     en = np.asarray(model.element_nodes)
     groups = [(en, _element_eom, (model.element_frames_ab, lengths, model.mass, model.stiffness,
                                   strain_ref, c_s), False)]
@@ -140,11 +142,21 @@ def eom_residual(model, loads, q, q_dot, q_ddot, nu, nu_dot, gravity_a, stiffnes
     return r_q, r_nu
 
 
+def _along(x, c, direction):
+    """``x + c direction``; a coefficient that is a Python zero leaves ``x`` out of the
+    differentiation altogether (no tangent traced through it: the mass, damping and stiffness
+    matrices then compile as Jacobians in one group of variables only)."""
+    if isinstance(c, (int, float)) and c == 0:
+        return x
+    return x + c * direction
+
+
 def eom_jacobian(model, loads, q, q_dot, q_ddot, nu, nu_dot, gravity_a, stiffness_damping,
                  coefficients, dgravity_dnu=None):
     """Dense Jacobian ``(6 n + 6, 6 n + 6)`` of the residual (full DOF ordering, module
     docstring) along the combined direction of ``coefficients = (c_q, c_qd, c_qdd, c_nu,
-    c_nud)``; ``dgravity_dnu`` (3, 6): derivative of ``gravity_a`` along the rigid direction
+    c_nud)`` (a Python zero leaves that variable undifferentiated); ``dgravity_dnu`` (3, 6):
+    derivative of ``gravity_a`` along the rigid direction
     (orientation of A changing with the unknowns), or None (gravity held)."""
     c_q, c_qd, c_qdd, c_nu, c_nud = coefficients
     n = model.n_nodes
@@ -158,8 +170,9 @@ def eom_jacobian(model, loads, q, q_dot, q_ddot, nu, nu_dot, gravity_a, stiffnes
                 a, b = z[:6 * k].reshape(k, 6), z[6 * k:]
                 g = gravity_a if dgravity_dnu is None or not grav else gravity_a + \
                     dgravity_dnu @ b
-                rq, rn = _call(kernel, grav, ql + c_q * a, qdl + c_qd * a, qddl + c_qdd * a,
-                               nu + c_nu * b, nu_dot + c_nud * b, g, d)
+                rq, rn = _call(kernel, grav, _along(ql, c_q, a), _along(qdl, c_qd, a),
+                               _along(qddl, c_qdd, a), _along(nu, c_nu, b),
+                               _along(nu_dot, c_nud, b), g, d)
                 return jnp.concatenate([rq.reshape(-1), rn])
             return jax.jacfwd(fn)(jnp.zeros(6 * k + 6, q.dtype))
 

@@ -77,12 +77,13 @@ class NewmarkBeta(eqx.Module):
     without the flags the model already holds (``free_flying``, ``reference_node``).
 
     ``numerical_damping`` alpha (>= 0; ``gamma = 1/2 + alpha``, ``beta = (1 + alpha)^2 / 4``),
-    ``stiffness_damping`` c_s (s): array leaves. Static: ``max_newton_steps``, ``tolerance``,
+    ``stiffness_damping`` c_s (s; None, the default: no structural damping compiled): array
+    leaves. Static: ``max_newton_steps``, ``tolerance``,
     ``full_newton`` (see :class:`~jaxsharp.beam.Newmark`).
     """
 
     numerical_damping: Float[Array, ""] = eqx.field(default=0.0, converter=_f64)
-    stiffness_damping: Float[Array, ""] = eqx.field(default=0.0, converter=_f64)
+    stiffness_damping: Float[Array, ""] | None = eqx.field(default=None, converter=_f64_or_none)
     max_newton_steps: int = eqx.field(default=20, static=True)
     tolerance: float = eqx.field(default=1e-9, static=True)
     full_newton: bool = eqx.field(default=True, static=True)

@@ -5,8 +5,8 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._jit import jit_entry
 from ._flow import FlowConditions
-from ._jit import jit_entry
 from ._lattice import panel_areas, ring_vertices, validate_lattice, validate_velocities
 from ._loads import UVLMLoads, lift_drag_directions
 from ._system import (

@@ -17,8 +17,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._jit import jit_entry
 from ._influence import system_velocity
-from ._jit import jit_entry
 from ._lattice import validate_lattice, validate_velocities
 from ._steady import steady_circulation
 from ._system import (

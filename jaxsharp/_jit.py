@@ -1,4 +1,4 @@
-"""One jitted entry point per public analysis, with Python floats promoted to array leaves.
+"""One jitted entry point per public function, with Python floats promoted to array leaves.
 
 ``eqx.filter_jit`` treats Python floats as static (a new value would recompile); physical
 quantities are arrays in jaxsharp, so the wrapper turns every Python ``float`` argument into a
