@@ -20,6 +20,7 @@ from jaxsharp.coupled import (
     NEWTON_SUCCESS,
     TRIM_IMPLAUSIBLE,
     TRIM_MAX_ALPHA,
+    drag_breakdown,
     trim,
     wing_summary,
 )
@@ -99,6 +100,33 @@ def _inward_lower_bound(tip_rise_m, dihedral_deg=10.0, outboard_m=4.0):
     z_ref = outboard_m * np.sin(dih)
     theta = np.arcsin((z_ref + tip_rise_m) / SEMI_SPAN_M)
     return y_ref - SEMI_SPAN_M * np.cos(theta)
+
+
+def test_drag_breakdown_of_the_trimmed_aircraft(flexible, rigid):
+    # By surface and by cause, from a second steady solve on the trimmed lattice: the
+    # near-field forces are the trim's (1e-9 relative: the same solve), all external forces
+    # balance in wind axes (1e-6 N, the trim tolerance), the thrust along the flight path is the
+    # drag, and the propellers' follower thrust (along -x of their nodes' triads) is inclined to
+    # the flight path by alpha plus the local rotation of the node. The far field
+    # (Trefftz plane) is printed, not asserted: the tail sits centimetres from the wing's wake,
+    # where it needs a finer spanwise mesh than hale's (test_uvlm_steady, wing + tail).
+    for name, (model, sol) in (("flexible", flexible), ("rigid", rigid)):
+        b = drag_breakdown(model, sol, HALE_SPEED)
+        near_d = float(jnp.sum(b.near_field_drag_n))
+        np.testing.assert_allclose(near_d, float(sol.drag_n), rtol=1e-9)
+        np.testing.assert_allclose(float(jnp.sum(b.near_field_lift_n)), float(sol.lift_n),
+                                   rtol=1e-9)
+        assert float(jnp.max(jnp.abs(b.wind_axes_balance))) < 1e-6
+        np.testing.assert_allclose(float(b.thrust_along_flight_n), near_d, rtol=1e-6)
+        np.testing.assert_allclose(float(b.weight_n), WEIGHT_N, rtol=1e-3)
+        incl = np.rad2deg(np.asarray(b.thrust_inclination))
+        alpha = np.rad2deg(float(sol.alpha))
+        assert np.all(np.abs(incl - alpha) < 1.0)
+        print(f"{name}: alpha {alpha:.3f} deg, thrust inclination {incl} deg; drag near / far "
+              + ", ".join(f"{n} {float(d):.3f} / {float(f):.3f} N" for n, d, f in
+                          zip(b.surface_names, b.near_field_drag_n, b.trefftz_drag_n,
+                              strict=True))
+              + f"; total {near_d:.3f} / {float(jnp.sum(b.trefftz_drag_n)):.3f} N")
 
 
 def test_inward_tip_displacement_is_kinematically_consistent(flexible):

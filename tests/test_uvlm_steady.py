@@ -149,3 +149,102 @@ def test_control_surface_linear_matches_nonlinear_at_small_deflection():
     nl = float(uvlm.steady_aero((wing(False),), 1.0, ALPHA, 1.0, wake_length=WAKE_L).cl)
     assert lin > base and nl > base  # trailing edge down adds lift
     assert abs((lin - base) / (nl - base) - 1) < 0.03
+
+
+# ------------------------------------------------------------------------------------------------
+# Far field (Trefftz plane) against the near field (Kutta-Joukowski on the bound vortices)
+# ------------------------------------------------------------------------------------------------
+
+
+def _near_and_far(surfaces, alpha=0.1, core_radius=1e-6):
+    u = jnp.array([np.cos(alpha), 0.0, np.sin(alpha)])
+    gam, _, _, loads = uvlm.steady_solve(surfaces, uvlm.FlowConditions(u), 1.0,
+                                         wake_length=jnp.asarray(3e4),
+                                         core_radius=jnp.asarray(core_radius))
+    return loads, uvlm.trefftz_plane(surfaces, gam, u, 1.0)
+
+
+def test_trefftz_plane_matches_the_near_field_on_single_wings():
+    """Momentum in the far field and Kutta-Joukowski on the bound lattice are two discretisations
+    of the same induced drag: on single wings, flat or not (elliptic AR 8, rectangular AR 8,
+    AR 32 with 10 deg dihedral, parabolic bending and linear twist), they agree within 0.5 %
+    in drag and 0.2 % in lift (measured 0.09-0.45 % and 0.05-0.09 %), and the far-field span
+    efficiency of the elliptic wing is 1 within 2.5 % (lifting line, REFERENCES.md). A mirrored
+    semi-wing gives half the whole wing's far-field forces (1e-8)."""
+    v = uvlm.build_surface(jnp.zeros(3), 1.0, jnp.asarray(16.0), 4, 32, mirror=True).vertices_a
+    th = 0.1 * v[..., 1] / 16.0
+    wings = {
+        "elliptic AR 8": elliptic(8.0), "rectangle AR 8": rect(8),
+        "dihedral": uvlm.Surface(v.at[..., 2].set(v[..., 1] * np.sin(0.17)).at[..., 1].set(
+            v[..., 1] * np.cos(0.17)), mirror=True),
+        "bent": uvlm.Surface(v.at[..., 2].add(0.01 * v[..., 1] ** 2), mirror=True),
+        "twisted": uvlm.Surface(v.at[..., 0].set(0.25 + (v[..., 0] - 0.25) * jnp.cos(th)).at[
+            ..., 2].set(-(v[..., 0] - 0.25) * jnp.sin(th)), mirror=True)}
+    for name, s in wings.items():
+        near, far = _near_and_far((s,))
+        d, lift = float(far.drag_n / near.drag), float(far.lift_n / near.lift)
+        print(f"{name}: far / near drag {d:.5f}, lift {lift:.6f}")
+        assert abs(d - 1) < 5e-3 and abs(lift - 1) < 2e-3, name
+    near, far = _near_and_far((elliptic(8.0),))
+    s = elliptic(8.0)
+    area = 2.0 * float(jnp.sum(uvlm.panel_areas(s.vertices_a)))
+    ar = (2 * float(s.vertices_a[0, -1, 1])) ** 2 / area
+    q_s = 0.5 * area
+    e = (float(far.lift_n) * 2 / q_s) ** 2 / (np.pi * ar * float(far.drag_n) * 2 / q_s)
+    assert abs(e - REF["elliptic_lifting_line"]["span_efficiency"]) < 0.025, e
+    half = rect(4, 4, 8, "uniform")
+    full = uvlm.build_surface(jnp.array([0.0, -2.0, 0.0]), 1.0, 4.0, 4, 16)
+    (_, a), (_, b) = _near_and_far((half,)), _near_and_far((full,))
+    np.testing.assert_allclose([2 * float(a.drag_n), 2 * float(a.lift_n)],
+                               [float(b.drag_n), float(b.lift_n)], rtol=1e-8)
+
+
+def test_trefftz_plane_with_a_tail_in_the_wing_wake_converges_to_the_near_field():
+    """Wing (AR 32) and tail (span 5 m) 9.5 m behind it, 6 cm above the wing's straight wake (the
+    hale geometry at its trim angle): the far field sums point vortices of two nearly coincident
+    sheets, which is accurate only once the spanwise spacing is below their separation. With 16
+    wing strips it is 2 % off the near field; refining the spanwise mesh 8 times brings it
+    within 0.1 % (measured 1.9 %, 0.02 %), while the near field moves by 0.4 %: the near-field
+    drag is the robust one (it is what the trim balances)."""
+    alpha = 0.09
+    z_tail = 10.0 * np.tan(alpha) + 0.06
+    ratios, near_d = [], []
+    for k in (1, 8):
+        w = uvlm.build_surface(jnp.zeros(3), 1.0, jnp.asarray(16.0), 2, 16 * k, mirror=True)
+        t = uvlm.build_surface(jnp.array([9.5, 0.0, z_tail]), 1.0, jnp.asarray(2.5), 2, 4 * k,
+                               mirror=True)
+        near, far = _near_and_far((w, t), alpha, core_radius=1e-4)  # hale's core
+        ratios.append(float(far.drag_n / near.drag))
+        near_d.append(float(near.drag))
+    print(f"wing + tail: far / near drag {ratios}")
+    assert abs(ratios[0] - 1) > 0.01
+    assert abs(ratios[1] - 1) < 1e-3
+    assert abs(near_d[1] / near_d[0] - 1) < 0.01
+
+
+def test_trefftz_drag_derivative_matches_finite_differences():
+    """d(far-field drag, lift)/d(alpha, vertices) through the steady solve: jvp against central
+    differences (rtol 1e-6, eps 1e-6 on O(1e-2) quantities)."""
+    s = rect(4, 2, 4, "uniform")
+
+    @jax.jit
+    def f(v, alpha):
+        u = jnp.stack([jnp.cos(alpha), 0.0, jnp.sin(alpha)])
+        surf = (s.with_vertices(v),)
+        gam, _, _, _ = uvlm.steady_solve(surf, uvlm.FlowConditions(u), 1.0, wake_length=WAKE_L,
+                                         core_radius=1e-3)
+        far = uvlm.trefftz_plane(surf, gam, u, 1.0)
+        return far.drag_n, far.lift_n
+
+    t_v = jax.random.normal(jax.random.PRNGKey(3), s.vertices_a.shape).at[:, 0, 1].set(0.0)
+    tangents = (t_v, jnp.asarray(0.3))
+    _, jvp = jax.jvp(f, (s.vertices_a, ALPHA), tangents)
+    fd = finite_difference_jvp(f, (s.vertices_a, ALPHA), tangents, eps=1e-6)
+    for x, y in zip(jvp, fd, strict=True):
+        np.testing.assert_allclose(x, y, rtol=1e-6, atol=1e-10)
+
+
+def test_trefftz_plane_bad_input():
+    s = rect(4, 2, 4, "uniform")
+    with pytest.raises(ValueError, match="circulation arrays"):
+        uvlm.trefftz_plane((s,), (), jnp.array([1.0, 0.0, 0.0]), 1.0)

@@ -36,11 +36,13 @@ from ._newton import NewtonSolution as NewtonSolution
 from ._newton import newton_solve as newton_solve
 from ._static import TRIM_IMPLAUSIBLE as TRIM_IMPLAUSIBLE
 from ._static import TRIM_MAX_ALPHA as TRIM_MAX_ALPHA
+from ._static import DragBreakdown as DragBreakdown
 from ._static import StaticAeroelasticSolution as StaticAeroelasticSolution
 from ._static import TrimSolution as TrimSolution
 from ._static import WingSummary as WingSummary
 from ._static import divergence_matrices as divergence_matrices
 from ._static import divergence_sweep as divergence_sweep
+from ._static import drag_breakdown as drag_breakdown
 from ._static import freestream_a as freestream_a
 from ._static import gravity_in_a as gravity_in_a
 from ._static import static_aeroelastic as static_aeroelastic

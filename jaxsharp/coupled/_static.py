@@ -21,6 +21,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from .. import results
+from .._jit import jit_entry
 from ..beam import (
     free_dofs,
     from_free,
@@ -482,3 +483,78 @@ def static_divergence_speed(model: AeroelasticModel):
     if lam_real.size == 0:
         return float("nan")
     return float(1.0 / np.sqrt(lam_real.max()))
+
+
+class DragBreakdown(eqx.Module):
+    """Where the trimmed aircraft's drag comes from, and what balances it (N; per surface in the
+    order of ``surface_names``).
+
+    - ``near_field_drag_n``, ``near_field_lift_n`` (S,): Kutta-Joukowski forces on each
+      surface's bound vortices (the loads the trim balances) along / normal to the wind;
+    - ``trefftz_drag_n``, ``trefftz_lift_n`` (S,): the same from the far field
+      (:func:`~jaxsharp.uvlm.trefftz_plane`, the wake straight along the wind from the
+      deformed trailing edges), an independent induced-drag estimate;
+    - ``thrust_a`` (p, 3): each propeller's force in A (its follower direction turned with its
+      node's rotation); ``thrust_inclination`` (p,) rad: the angle of each between its line and
+      the flight direction (``-wind``); ``thrust_along_flight_n``: the total thrust component
+      along the flight direction;
+    - ``weight_n``: the total weight;
+    - ``wind_axes_balance`` (2,): the sum of all external forces (aerodynamic, thrust, gravity)
+      along the wind and along the lift direction; zero at trim, to the trim tolerance.
+
+    The inviscid lattice has no profile or friction drag: the near-field drag is induced drag
+    (plus, on a deformed lattice, the Kutta-Joukowski force components that its tilted panels
+    turn into the wind direction).
+    """
+
+    surface_names: tuple[str, ...] = eqx.field(static=True)
+    near_field_drag_n: Float[Array, " s"]
+    near_field_lift_n: Float[Array, " s"]
+    trefftz_drag_n: Float[Array, " s"]
+    trefftz_lift_n: Float[Array, " s"]
+    thrust_a: Float[Array, "p 3"]
+    thrust_inclination: Float[Array, " p"]
+    thrust_along_flight_n: Float[Array, ""]
+    weight_n: Float[Array, ""]
+    wind_axes_balance: Float[Array, "2"]
+
+
+def _resultant_force(model, q, loads):
+    from ..beam import external_forces
+
+    return rigid_body_resultant(model, q, external_forces(model.beam, loads, q))[:3]
+
+
+@jit_entry
+def drag_breakdown(model: AeroelasticModel, sol: TrimSolution, u_inf) -> DragBreakdown:
+    """The :class:`DragBreakdown` of a trim solution ``sol`` of ``model`` at ``u_inf`` (m/s)."""
+    from ..beam import zero_loads
+    from ..rotation import crv_to_dcm
+    from ..uvlm import lift_drag_directions, trefftz_plane
+
+    u_inf_a = freestream_a(u_inf, sol.alpha)
+    e_lift, e_drag = lift_drag_directions(u_inf_a)
+    lat, _ = lattice(model, sol.q, controls=sol.controls)
+    ext = jnp.max(jnp.stack([jnp.max(jnp.abs(s.vertices_a)) for s in lat]))
+    gam, _, _, loads = steady_solve(lat, FlowConditions(u_inf_a), model.rho,
+                                    core_radius=model.core_radius,
+                                    wake_length=_WAKE_LENGTH_FACTOR * jnp.maximum(ext, 1.0))
+    far = trefftz_plane(lat, gam, u_inf_a, model.rho)
+    idx = np.asarray(model.thrust_nodes, dtype=int)
+    thrust = sol.thrust * jnp.ones(model.n_thrust)
+    if model.n_thrust:
+        rot = jax.vmap(crv_to_dcm)(sol.q[idx, 3:])
+        thrust_a = thrust[:, None] * jnp.einsum("pij,pj->pi", rot, model.thrust_direction)
+    else:
+        thrust_a = jnp.zeros((0, 3))
+    unit = thrust_a / jnp.linalg.norm(thrust_a, axis=1, keepdims=True)
+    inclination = jnp.arccos(jnp.clip(-(unit @ e_drag), -1.0, 1.0))
+    base = zero_loads(model.beam)
+    weight_a = _resultant_force(model, sol.q, eqx.tree_at(
+        lambda b: b.gravity_a, base, gravity_in_a(model.gravity, sol.alpha)))
+    total = (loads.force_a + jnp.sum(thrust_a, axis=0) + weight_a)
+    return DragBreakdown(
+        tuple(s.name for s in model.surfaces), loads.surface_force_a @ e_drag,
+        loads.surface_force_a @ e_lift, far.surface_drag_n, far.surface_lift_n, thrust_a,
+        inclination, -jnp.sum(thrust_a, axis=0) @ e_drag, jnp.linalg.norm(weight_a),
+        jnp.stack([total @ e_drag, total @ e_lift]))

@@ -2,7 +2,8 @@
 
 Lifting surfaces are vertex grids ``(M+1, N+1, 3)`` in A; a lattice is a tuple of
 :class:`Surface`. :func:`uvlm_step` is the pure time step, :func:`simulate` a ``lax.scan`` over
-prescribed motion, :func:`steady_solve` / :func:`steady_aero` the steady solution.
+prescribed motion, :func:`steady_solve` / :func:`steady_aero` the steady solution,
+:func:`trefftz_plane` its far-field lift and induced drag.
 """
 
 from ._biot_savart import safe_norm as safe_norm
@@ -30,6 +31,8 @@ from ._steady import steady_solve as steady_solve
 from ._system import bound_influence_matrix as bound_influence_matrix
 from ._system import lattice_data as lattice_data
 from ._system import wake_influence_matrix as wake_influence_matrix
+from ._trefftz import TrefftzResult as TrefftzResult
+from ._trefftz import trefftz_plane as trefftz_plane
 from ._unsteady import UVLMState as UVLMState
 from ._unsteady import induced_velocity as induced_velocity
 from ._unsteady import init_state as init_state
