@@ -502,9 +502,9 @@ class DragBreakdown(eqx.Module):
     - ``wind_axes_balance`` (2,): the sum of all external forces (aerodynamic, thrust, gravity)
       along the wind and along the lift direction; zero at trim, to the trim tolerance.
 
-    The inviscid lattice has no profile or friction drag: the near-field drag is induced drag
-    (plus, on a deformed lattice, the Kutta-Joukowski force components that its tilted panels
-    turn into the wind direction).
+    The inviscid lattice has no profile or friction drag: all of its drag is induced drag. The
+    far field is accurate only where the spanwise spacing is below the distance between wake
+    sheets (a tail close to the wing's wake needs a finer mesh; README, drag of the trimmed hale).
     """
 
     surface_names: tuple[str, ...] = eqx.field(static=True)
@@ -547,7 +547,7 @@ def drag_breakdown(model: AeroelasticModel, sol: TrimSolution, u_inf) -> DragBre
         thrust_a = thrust[:, None] * jnp.einsum("pij,pj->pi", rot, model.thrust_direction)
     else:
         thrust_a = jnp.zeros((0, 3))
-    unit = thrust_a / jnp.linalg.norm(thrust_a, axis=1, keepdims=True)
+    unit = thrust_a / jnp.maximum(jnp.linalg.norm(thrust_a, axis=1, keepdims=True), 1e-300)
     inclination = jnp.arccos(jnp.clip(-(unit @ e_drag), -1.0, 1.0))
     base = zero_loads(model.beam)
     weight_a = _resultant_force(model, sol.q, eqx.tree_at(
