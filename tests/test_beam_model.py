@@ -341,3 +341,14 @@ def test_jit_and_vmap_match_plain_calls():
         one = eqx.tree_at(lambda m: m.stiffness, model, scales[i] * model.stiffness)
         np.testing.assert_allclose(batched[i], _residual(one, loads, qs[i]), rtol=1e-12,
                                    atol=1e-10)
+
+
+def test_jitted_matrices_match_their_plain_bodies():
+    """The public matrices are jitted entry points (``jaxsharp._jit.jit_entry``): on a small
+    beam they equal their eager (plain) bodies to round-off (rtol 1e-12)."""
+    stiff, mass = _section()
+    small = beam.straight_beam((0, 0, 0), (1, 0.2, 0), 2, stiff, mass, y_b_direction_a=(0, 1, 0))
+    q = beam.reference_state(small) + 0.1 * jax.random.normal(KEY, (small.n_nodes, 6))
+    loads = beam.zero_loads(small)
+    for fn, args in ((beam.mass_matrix, (small, q)), (beam.tangent_stiffness, (small, loads, q))):
+        np.testing.assert_allclose(fn(*args), fn.__wrapped__(*args), rtol=1e-12, atol=1e-10)
