@@ -56,13 +56,20 @@ def gravity_in_a(g, pitch) -> Float[Array, "3"]:
     return rotation_y(pitch).T @ jnp.stack([0.0, 0.0, -g])
 
 
-def steady_loads(model: AeroelasticModel, q, u_inf_a, controls):
-    """Steady VLM on the lattice deformed by ``q``: (nodal loads (n, 6) in A, UVLMLoads)."""
+def _steady_solution(model: AeroelasticModel, q, u_inf_a, controls):
+    """(deformed lattice, bound circulation, UVLMLoads) of the steady VLM at nodal state ``q``,
+    horseshoe wakes along the free stream."""
     lat, _ = lattice(model, q, controls=controls)
     ext = jnp.max(jnp.stack([jnp.max(jnp.abs(s.vertices_a)) for s in lat]))
-    _, _, _, loads = steady_solve(lat, FlowConditions(u_inf_a), model.rho,
-                                  core_radius=model.core_radius,
-                                  wake_length=_WAKE_LENGTH_FACTOR * jnp.maximum(ext, 1.0))
+    gam, _, _, loads = steady_solve(lat, FlowConditions(u_inf_a), model.rho,
+                                    core_radius=model.core_radius,
+                                    wake_length=_WAKE_LENGTH_FACTOR * jnp.maximum(ext, 1.0))
+    return lat, gam, loads
+
+
+def steady_loads(model: AeroelasticModel, q, u_inf_a, controls):
+    """Steady VLM on the lattice deformed by ``q``: (nodal loads (n, 6) in A, UVLMLoads)."""
+    lat, _, loads = _steady_solution(model, q, u_inf_a, controls)
     aero = nodal_aero_loads(model.surfaces, model.beam.n_nodes, q, lat, loads.panel_force_a)
     return aero, loads
 
@@ -534,11 +541,7 @@ def drag_breakdown(model: AeroelasticModel, sol: TrimSolution, u_inf) -> DragBre
 
     u_inf_a = freestream_a(u_inf, sol.alpha)
     e_lift, e_drag = lift_drag_directions(u_inf_a)
-    lat, _ = lattice(model, sol.q, controls=sol.controls)
-    ext = jnp.max(jnp.stack([jnp.max(jnp.abs(s.vertices_a)) for s in lat]))
-    gam, _, _, loads = steady_solve(lat, FlowConditions(u_inf_a), model.rho,
-                                    core_radius=model.core_radius,
-                                    wake_length=_WAKE_LENGTH_FACTOR * jnp.maximum(ext, 1.0))
+    lat, gam, loads = _steady_solution(model, sol.q, u_inf_a, sol.controls)
     far = trefftz_plane(lat, gam, u_inf_a, model.rho)
     idx = np.asarray(model.thrust_nodes, dtype=int)
     thrust = sol.thrust * jnp.ones(model.n_thrust)

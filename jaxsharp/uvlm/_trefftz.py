@@ -25,10 +25,9 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._jit import jit_entry
+from ._influence import _REFLECT
 from ._lattice import ring_vertices, validate_lattice
 from ._loads import lift_drag_directions
-
-_REFLECT = jnp.array([1.0, -1.0, 1.0])
 
 
 class TrefftzResult(eqx.Module):
