@@ -11,22 +11,21 @@ All functions are NaN-free in value and gradient at ``psi = 0`` (series forms be
 """
 
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
+_SKEW = np.zeros((3, 3, 3))  # skew(v)_ij = _SKEW_ijk v_k = -epsilon_ijk v_k
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _SKEW[_i, _j, _k], _SKEW[_j, _i, _k] = -1.0, 1.0
 _SERIES_PHI2 = 1e-2  # |psi|^2 below which the Taylor series is used (error < 1e-17)
 
 
 def skew(v: Float[Array, "3"]) -> Float[Array, "3 3"]:
-    """Skew-symmetric matrix with ``skew(a) @ b == cross(a, b)``."""
-    x, y, z = v[0], v[1], v[2]
-    zero = jnp.zeros_like(x)
-    return jnp.stack(
-        [
-            jnp.stack([zero, -z, y]),
-            jnp.stack([z, zero, -x]),
-            jnp.stack([-y, x, zero]),
-        ]
-    )
+    """Skew-symmetric matrix with ``skew(a) @ b == cross(a, b)``.
+
+    One contraction with the (negated) Levi-Civita tensor, so that every derivative of it is one
+    contraction too (the beam's Newton matrix differentiates rotations three times)."""
+    return jnp.einsum("ijk,k->ij", _SKEW.astype(v.dtype), v)
 
 
 def unskew(m: Float[Array, "3 3"]) -> Float[Array, "3"]:
@@ -46,13 +45,14 @@ def _rodrigues_coefficients(psi):
     phi2 = jnp.dot(psi, psi)
     phi, small = _safe_angle(phi2)
     s, co = jnp.sin(phi), jnp.cos(phi)
-    p2, p4, p6, p8 = phi2, phi2**2, phi2**3, phi2**4
-    a_series = 1 - p2 / 6 + p4 / 120 - p6 / 5040 + p8 / 362880
-    b_series = 0.5 - p2 / 24 + p4 / 720 - p6 / 40320 + p8 / 3628800
-    c_series = 1 / 6 - p2 / 120 + p4 / 5040 - p6 / 362880 + p8 / 39916800
-    a = jnp.where(small, a_series, s / phi)
-    b = jnp.where(small, b_series, (1 - co) / phi**2)
-    c = jnp.where(small, c_series, (phi - s) / phi**3)
+    x = phi2  # Horner forms of the Taylor series in phi^2 (fewer operations to differentiate)
+    a_series = 1 + x * (-1 / 6 + x * (1 / 120 + x * (-1 / 5040 + x * (1 / 362880))))
+    b_series = 0.5 + x * (-1 / 24 + x * (1 / 720 + x * (-1 / 40320 + x * (1 / 3628800))))
+    c_series = 1 / 6 + x * (-1 / 120 + x * (1 / 5040 + x * (-1 / 362880 + x * (1 / 39916800))))
+    inv = 1.0 / phi
+    a = jnp.where(small, a_series, s * inv)
+    b = jnp.where(small, b_series, (1 - co) * inv * inv)
+    c = jnp.where(small, c_series, (phi - s) * inv * inv * inv)
     return a, b, c
 
 
