@@ -373,13 +373,15 @@ def _step_residual(x, model, state, loads, dt, settings, gravity_g):
     return jnp.concatenate(parts)
 
 
-def _step_jacobian(x, model, state, loads, dt, settings, gravity_g, mass_only=False):
+def _step_jacobian(x, model, state, loads, dt, settings, gravity_g, mass_only=False,
+                   matrix_only=False):
     """``(residual, d residual / dx)`` (layout.n,), (layout.n, layout.n) of the step in the
     unknown accelerations ``x``: the Newmark effective matrix ``M + gamma dt C + beta dt^2 K``
     with the rigid-body coupling (and, in free flight with ``gravity_g``, the change of gravity
     in A with the attitude), assembled element by element (``_eom.eom_jacobian``).
     ``mass_only``: the matrix of ``dt = 0`` (the mass matrix, with ``q``, ``q_dot`` and ``nu``
-    not differentiated), for the consistent accelerations."""
+    not differentiated), for the consistent accelerations. ``matrix_only``: the matrix alone
+    (the residual is not traced)."""
     layout = _layout(model, settings)
     q_ddot, nu_dot = _split_unknowns(layout, state, x)
     nxt = _advance(layout, state, q_ddot, nu_dot, dt, settings)
@@ -393,12 +395,15 @@ def _step_jacobian(x, model, state, loads, dt, settings, gravity_g, mass_only=Fa
     c = settings.gamma * dt
     coefficients = (0.0, 0.0, 1.0, 0.0, 1.0) if mass_only else (settings.beta * dt**2, c, 1.0, c,
                                                                     1.0)
-    r_q, r_nu = eom_residual(model, loads, nxt.q, nxt.q_dot, nxt.q_ddot, nxt.nu, nxt.nu_dot, g_a,
-                             settings.stiffness_damping)
     jac = eom_jacobian(model, loads, nxt.q, nxt.q_dot, nxt.q_ddot, nxt.nu, nxt.nu_dot, g_a,
                        settings.stiffness_damping, coefficients, dg)
+    jac = jac[np.ix_(layout.dofs, layout.dofs)]
+    if matrix_only:
+        return jac
+    r_q, r_nu = eom_residual(model, loads, nxt.q, nxt.q_dot, nxt.q_ddot, nxt.nu, nxt.nu_dot, g_a,
+                             settings.stiffness_damping)
     res = jnp.concatenate([_to_struct(layout, r_q)] + ([r_nu] if layout.n_rigid else []))
-    return res, jac[np.ix_(layout.dofs, layout.dofs)]
+    return res, jac
 
 
 def _update_scale(model, layout: _Layout, dt, settings):
@@ -445,16 +450,18 @@ def _newton(model, state, loads, dt, settings, gravity_g):
         inf = jnp.array(jnp.inf, x0.dtype)
         init = (x0, jnp.array(0), inf, inf, jnp.array(True))
     else:
-        r0, jac = _step_jacobian(x0, model, state, loads, dt, settings, gravity_g)
-        lu_piv = jsl.lu_factor(jac)
-        x1, err1 = update(x0, lu_piv, r0)
+        # modified Newton: the matrix at the predictor, factorized once; the residual is traced
+        # once, in the loop (its first pass is the predictor's)
+        lu_piv = jsl.lu_factor(_step_jacobian(x0, model, state, loads, dt, settings, gravity_g,
+                                              matrix_only=True))
 
         def body(carry):
             x, k, err_prev, _, _ = carry
             x, err = update(x, lu_piv, fn(x))
             return x, k + 1, err, err_prev, jnp.all(jnp.isfinite(x))
 
-        init = (x1, jnp.array(1), err1, jnp.array(jnp.inf, x0.dtype), jnp.all(jnp.isfinite(x1)))
+        inf = jnp.array(jnp.inf, x0.dtype)
+        init = (x0, jnp.array(0), inf, inf, jnp.array(True))
     x, k, err, err_prev, ok = jax.lax.while_loop(cond, body, init)
     result = jnp.where(~ok | ~jnp.isfinite(err), RESULT_NONFINITE,
                        jnp.where(done(err, err_prev), RESULT_SUCCESS, RESULT_MAX_STEPS))
@@ -479,7 +486,7 @@ def _solve_accelerations_jvp(primals, tangents):
     if rhs is None:
         return (x, stats), (None, _no_tangent(stats))
     fn = lambda y: _step_residual(y, *primals)  # noqa: E731
-    _, jac = _step_jacobian(x, *primals)
+    jac = _step_jacobian(x, *primals, matrix_only=True)
     lu_piv = jsl.lu_factor(jac)
     x_dot = -jax.lax.custom_linear_solve(
         lambda v: jax.jvp(fn, (x,), (v,))[1], rhs,
@@ -612,7 +619,7 @@ def newmark_tangent(model: BeamModel, state: DynamicState, loads: BeamLoads, dt:
     gravity_g = None if gravity_g is None else _as_float(gravity_g)
     layout = _layout(model, settings)
     x = _unknowns(layout, state if state_next is None else state_next)
-    return _step_jacobian(x, model, state, loads, dt, settings, gravity_g)[1]
+    return _step_jacobian(x, model, state, loads, dt, settings, gravity_g, matrix_only=True)
 
 
 def initial_state(model: BeamModel, settings: Newmark, loads: BeamLoads | None = None, *,
