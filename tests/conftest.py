@@ -91,3 +91,42 @@ def pytest_runtest_logreport(report):
         with open(_TIMES, "a") as f:
             f.write(f"{time.time():.1f}\t{_WORKER}\t{report.duration:.2f}\t{report.when}\t"
                     f"{report.outcome}\t{report.nodeid}\n")
+
+
+_COMPILES = os.environ.get("JAXSHARP_COMPILE_LOG")
+_CURRENT = {"test": "collection"}
+
+
+def pytest_runtest_logstart(nodeid, location):
+    _CURRENT["test"] = nodeid
+
+
+class _CompileLog:
+    """With ``JAXSHARP_COMPILE_LOG=FILE``, append one line per XLA compilation or persistent-cache
+    hit (JAX's ``jax_log_compiles`` messages) with the worker and the running test: which
+    programs the suite compiles, how long each takes, and which are compiled more than once."""
+
+    def __init__(self, path):
+        import logging
+
+        self.path = path
+        handler = logging.Handler()
+        handler.emit = self.emit
+        for name in ("jax._src.interpreters.pxla", "jax._src.dispatch",
+                     "jax._src.compilation_cache", "jax._src.compiler"):
+            logger = logging.getLogger(name)
+            logger.addHandler(handler)
+            logger.setLevel(logging.DEBUG)
+
+    def emit(self, record):
+        msg = record.getMessage()
+        low = msg.lower()
+        if "xla compilation" in low or "persistent compilation cache" in low or "tracing" in low:
+            with open(self.path, "a") as f:
+                f.write(f"{time.time():.1f}\t{_WORKER}\t{_CURRENT['test']}\t"
+                        f"{msg.splitlines()[0][:300]}\n")
+
+
+if _COMPILES:
+    jax.config.update("jax_log_compiles", True)
+    _CompileLog(_COMPILES)
