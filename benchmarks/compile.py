@@ -168,6 +168,28 @@ def simulate(quick):
     return _clamped_march(quick, 40)
 
 
+def step_strong(quick):
+    """One strongly coupled step of the free ``hale`` (2 Aitken sub-iterations, 3 passes)."""
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    from jaxsharp.beam import Newmark
+    from jaxsharp.cases import HALE_SPEED, hale
+    from jaxsharp.coupled import CoupledSettings, coupled_initial_state, coupled_step
+
+    mesh = (dict(n_wing=8, n_tail=2, n_fin=1, n_fuselage=2, m_chordwise=2) if quick
+            else HALE_SMALL)
+    model = hale(**mesh)
+    dt = 1.0 / mesh["m_chordwise"] / HALE_SPEED
+    settings = CoupledSettings(Newmark(0.02, free_flying=True,
+                                       reference_node=model.reference_node),
+                               m_wake=10 * mesh["m_chordwise"], n_subiterations=2)
+    state = coupled_initial_state(model, dt, settings, v_a=jnp.array([-HALE_SPEED, 0.0, 0.0]))
+    step = eqx.filter_jit(lambda mo, st: coupled_step(
+        mo, st, st.controls, jnp.ones(mo.n_thrust), dt, settings)[0].beam.q)
+    return f"hale {mesh['n_wing']} wing el., 2 sub-it.", lambda: step(model, state)
+
+
 def simulate_throw(quick):
     return _clamped_march(quick, 40, throw=True)
 
@@ -188,11 +210,12 @@ ENTRIES = {
     "linearize": ("linearize_clamped_wing", linearize, ""),
     "step": ("coupled_step (clamped)", step, ""),
     "simulate": ("coupled_simulate (clamped)", simulate, ""),
+    "step-strong": ("coupled_step (free, strong)", step_strong, ""),
     "simulate-throw": ("coupled_simulate, throw=True", simulate_throw, ""),
     "demo": ("jaxsharp demo", demo, "< 120 s empty, < 30 s warm"),
 }
 QUICK = ["modes", "static", "aero", "trim-small", "linearize", "step", "simulate",
-         "simulate-throw"]
+         "simulate-throw", "step-strong"]
 FULL = QUICK[:3] + ["trim"] + QUICK[3:]
 
 

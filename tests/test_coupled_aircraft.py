@@ -4,11 +4,13 @@
   make the trimmed state an equilibrium of the march: the wake is closed by a semi-infinite last
   row (the steady horseshoe wake of trim; a 10-chord truncated wake ends in a starting vortex
   right under the tail and pitched the aircraft up 0.8 deg in 0.5 s), and the coupling is strong
-  (relaxed sub-iterations): the weakly coupled march is unstable, a fuselage-torsion /
-  antisymmetric wing mode growing by about 1.2 per step from round-off whatever dt (tail and fin,
-  0.08 kg/m with a 1 m chord, carry about as much aerodynamic added mass as structural mass).
+  (interface quasi-Newton sub-iterations to 1e-10 m): the weakly coupled march is unstable, a
+  fuselage-torsion / antisymmetric wing mode growing by about 1.2 per step from round-off
+  whatever dt (tail and fin, 0.08 kg/m with a 1 m chord, carry about as much aerodynamic added
+  mass as structural mass).
 - Without air and gravity the free aircraft conserves its linear and angular momentum (in G).
-- The aircraft answers an elevator input in the right sense (trailing edge up pitches it up).
+- The aircraft answers an elevator input in the right sense (trailing edge up pitches it up),
+  and every step of that march, the impulsive first one included, converges its coupling.
 
 The model is a coarse ``hale`` (8 wing, 2 tail, 1 fin, 2 fuselage elements; 2 chordwise panels,
 U dt = c / 2) so that the 10 s march (600 steps) stays cheap; the physics checked does not
@@ -39,18 +41,25 @@ def _model():
     return hale(n_wing=8, n_tail=2, n_fin=1, n_fuselage=2, m_chordwise=M_CHORD)
 
 
-def _settings(model, n_subiterations=2):
+def _settings(model, n_subiterations=6):
+    # interface quasi-Newton sub-iterations until a pass moves the structure by < 1e-10 m
     return CoupledSettings(Newmark(0.02, free_flying=True, reference_node=model.reference_node),
-                           m_wake=10 * M_CHORD, n_subiterations=n_subiterations)
+                           m_wake=10 * M_CHORD, n_subiterations=n_subiterations,
+                           quasi_newton=True, coupling_tolerance=1e-10)
 
 
 @eqx.filter_jit
+def _march(model, s0, controls, thrust, dt):
+    """The one compiled march of this file (N_10S steps; the time step, the model's floats, the
+    initial state and the inputs are traced)."""
+    return coupled_simulate(model, s0, dt, N_10S, _settings(model), controls=controls,
+                            thrust=thrust, throw=False)
+
+
 def _trimmed_march(model, sol, controls):
-    settings = _settings(model)
-    s0 = trimmed_initial_state(model, sol, DT, settings, HALE_SPEED)
+    s0 = eqx.filter_jit(trimmed_initial_state)(model, sol, DT, _settings(model), HALE_SPEED)
     thrust = sol.thrust * jnp.ones(model.n_thrust)
-    return s0, coupled_simulate(model, s0, DT, N_10S, settings, controls=controls,
-                                thrust=thrust, throw=False)
+    return s0, _march(model, s0, controls, thrust, jnp.asarray(DT))
 
 
 @pytest.fixture(scope="module")
@@ -97,19 +106,23 @@ def test_elevator_input_pitches_the_aircraft(trimmed):
     out = run.outputs
     assert np.all(np.asarray(out.newton_result) == 0)
     pitch = np.rad2deg(np.asarray(out.euler[:, 1]) - float(sol.alpha))
-    print(f"elevator step -1 deg: pitch change after 1 s {pitch[int(1 / DT)]:.3f} deg")
+    change = np.asarray(out.coupling_change)
+    print(f"elevator step -1 deg: pitch change after 1 s {pitch[int(1 / DT)]:.3f} deg; "
+          f"fixed-point residual: first step {change[0]:.1e} m, worst {change.max():.1e} m")
     assert pitch[int(1 / DT)] > 0.05
+    # the impulsive input converges within its step, and so does every later step (IQN-ILS
+    # sub-iterations until a pass moves the structure by < 1e-10 m)
+    assert change.max() < 1e-9
 
 
-@eqx.filter_jit
-def _drift_march(model, n_steps, dt):
-    settings = _settings(model, n_subiterations=0)
+def _drift_march(model, dt):
     q_dot = jnp.zeros((model.beam.n_nodes, 6)).at[:, 2].set(
         0.2 * model.beam.node_positions_a[:, 1] / 16.0)
-    s0 = coupled_initial_state(model, dt, settings, v_a=jnp.array([-10.0, 0.5, 1.0]),
-                               w_a=jnp.array([0.2, -0.1, 0.3]), q_dot=q_dot)
-    run = coupled_simulate(model, s0, dt, n_steps, settings, throw=False)
-    return s0, run
+    s0 = eqx.filter_jit(coupled_initial_state)(
+        model, dt, _settings(model), v_a=jnp.array([-10.0, 0.5, 1.0]),
+        w_a=jnp.array([0.2, -0.1, 0.3]), q_dot=q_dot)
+    zeros = jnp.zeros((N_10S, model.n_controls)), jnp.zeros(model.n_thrust)
+    return s0, _march(model, s0, *zeros, dt)
 
 
 def test_free_aircraft_without_air_and_gravity_conserves_momentum():
@@ -118,13 +131,13 @@ def test_free_aircraft_without_air_and_gravity_conserves_momentum():
     # alone (tests/test_beam_dynamics.py): 1e-3 (linear) and 1e-2 (angular) relative.
     model = eqx.tree_at(lambda m: (m.rho, m.gravity), _model(),
                         (jnp.asarray(1e-12), jnp.asarray(0.0)))
-    s0, run = _drift_march(model, 400, jnp.asarray(5e-3))
+    s0, run = _drift_march(model, jnp.asarray(5e-3))  # N_10S steps: 3 s
     assert np.all(np.asarray(run.outputs.newton_result) == 0)
     m0 = np.asarray(momentum_g(model.beam, s0.beam))
     m1 = np.asarray(momentum_g(model.beam, run.final.beam))
     dp = np.abs(m1[:3] - m0[:3]).max() / np.linalg.norm(m0[:3])
     dh = np.abs(m1[3:] - m0[3:]).max() / np.linalg.norm(m0[3:])
     moved = np.abs(np.asarray(run.final.beam.position_g)).max()
-    print(f"momentum drift over 2 s: linear {dp:.2e}, angular {dh:.2e}; flew {moved:.1f} m")
+    print(f"momentum drift over 3 s: linear {dp:.2e}, angular {dh:.2e}; flew {moved:.1f} m")
     assert moved > 10.0  # it did fly
     assert dp < 1e-3 and dh < 1e-2

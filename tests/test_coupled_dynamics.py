@@ -141,3 +141,64 @@ def test_gust_response_converges_with_wake_length_and_time_step():
     assert abs(p24 - p12) < 0.5 * abs(p12 - p6) + 1e-9
     assert abs(p24 - p12) / p24 < 5e-3
     assert abs(p12_fine - p12) / p12_fine < 3e-2
+
+
+def test_quasi_newton_sub_iterations_converge_where_aitken_diverges():
+    # Each strong-coupling pass is a fixed-point map x -> H(x) of the beam state at t + dt.
+    # Model problem: an affine H whose Jacobian has rank 3 and eigenvalues -3, -1.5 and 0.9
+    # (added-mass-like modes: the plain iteration diverges on the first two). IQN-ILS on an
+    # affine map is a Krylov method (Degroote et al. 2009): with r = H(x) - x its history of
+    # differences spans the range of the Jacobian after three updates, so the error collapses
+    # at the fourth pass (measured 4e-8 of the initial error, the ridge of the least squares)
+    # and is at round-off at the fifth (1.7e-12; bound 1e-9). Aitken's scalar factor cannot
+    # cancel eigenvalues of both signs: after five passes it is still 15 % off (bound 0.1 %).
+    import jax
+    from jax.flatten_util import ravel_pytree
+
+    from jaxsharp.beam import DynamicState
+    from jaxsharp.coupled._dynamics import (
+        _aitken_init,
+        _aitken_update,
+        _quasi_newton_init,
+        _quasi_newton_update,
+    )
+
+    rng = np.random.default_rng(3)
+    n = 4
+    state = DynamicState(*(jnp.asarray(rng.standard_normal(s)) for s in (
+        (n, 6), (n, 6), (n, 6), 3, 3, 3, 3, 4, 3)))
+    state = eqx.tree_at(lambda b: b.quat_ga, state, jnp.array([1.0, 0.0, 0.0, 0.0]))
+    x_star, unravel = ravel_pytree(state)
+    dim = x_star.size
+    basis = np.linalg.qr(rng.standard_normal((dim, 3)))[0]
+    # keep the quaternion out of the modes (it is renormalized after every update)
+    qi = np.arange(dim)[np.asarray(ravel_pytree(eqx.tree_at(
+        lambda b: b.quat_ga, jax.tree_util.tree_map(jnp.zeros_like, state),
+        jnp.ones(4)))[0]) > 0]
+    basis[qi] = 0.0
+    basis = np.linalg.qr(basis)[0]
+    jac = jnp.asarray(basis @ np.diag([-3.0, -1.5, 0.9]) @ basis.T)
+
+    def h(beam):
+        x, _ = ravel_pytree(beam)
+        return unravel(x_star + jac @ (x - x_star))
+
+    x0 = unravel(x_star + jnp.asarray(basis @ np.array([1e-3, -2e-3, 5e-4])))
+    err0 = float(jnp.max(jnp.abs(ravel_pytree(x0)[0] - x_star)))
+
+    class _S:
+        n_subiterations, relaxation = 6, 0.5
+
+    dt = 0.01
+    for update, init, passes in ((_quasi_newton_update, _quasi_newton_init, 5),
+                                 (_aitken_update, _aitken_init, 5)):
+        beam_in, acc = x0, init(x0, _S)
+        beam_out = h(beam_in)
+        for k in range(1, passes + 1):
+            beam_in, acc = update(k, beam_in, beam_out, acc, dt, _S.relaxation)
+            beam_out = h(beam_in)
+        err = float(jnp.max(jnp.abs(ravel_pytree(beam_out)[0] - x_star)))
+        if update is _quasi_newton_update:
+            assert err < 1e-9 * err0, err / err0
+        else:
+            assert err > 1e-3 * err0, err / err0

@@ -149,17 +149,22 @@ def _settings(n_subiterations=1):
 
 @pytest.mark.slow  # compiles the nonlinear coupled step (~5 min)
 @pytest.mark.xfail(reason="the march's strong-coupling sub-iterations do not converge from an "
-                   "impulsive velocity change: 40 Aitken-relaxed passes leave a fixed-point "
-                   "residual of 3.5e-5 m (12 passes from a 10x larger kick: 1.2e-3 m), so the "
-                   "step is not the converged one this residual describes (open)",
-                   strict=False)
+                   "impulsive velocity change on this frozen-wake model: 40 Aitken-relaxed "
+                   "passes leave a fixed-point residual of 3.5e-5 m (12 passes from a 10x larger "
+                   "kick: 1.2e-3 m), 10 quasi-Newton (IQN-ILS) passes 3.2e-3 m, so the step is "
+                   "not the converged one this residual describes (open). On the convected wake "
+                   "of test_coupled_aircraft the same kick converges (10 passes: Aitken 2.6e-13 "
+                   "m, IQN-ILS 4.4e-16 m).", strict=False)
 def test_residual_vanishes_on_the_nonlinear_step(flexible):
     # R(step(x), x, u) = 0 from a perturbed state (pitch rate, roll rate, heave): the residual
     # linearized is the nonlinear march's, Euler angles and free-flight rows included. The
     # step's strong-coupling sub-iterations must be converged first (asserted): from a 10x
     # larger kick (0.02 rad/s, 0.2 m/s) 12 relaxed passes left 1.2e-3 m, and every residual
     # group was as large as without the step. Smooth inputs from trim do converge (8 passes:
-    # 6e-10 m through an elevator doublet).
+    # 6e-10 m through an elevator doublet). A candidate cause, not verified: the frozen wake's
+    # first row starts on the trailing edge, and a kicked structure moves its trailing-edge
+    # segments off that row inside the 1e-4 m vortex core, where the induced velocity changes
+    # like eps / rc^2 (module docstring), so the pass is far from smooth in the displacement.
     from jaxsharp.coupled import coupled_step
 
     model, lin = flexible

@@ -54,6 +54,7 @@ from ._system import AbstractCoupling as AbstractCoupling
 from ._system import CoupledSystem as CoupledSystem
 from ._system import Inputs as Inputs
 from ._system import NewmarkBeta as NewmarkBeta
+from ._system import QuasiNewton as QuasiNewton
 from ._system import Strong as Strong
 from ._system import SystemSolution as SystemSolution
 from ._system import SystemState as SystemState

@@ -15,9 +15,13 @@ One pure step ``t -> t + dt`` (DESIGN.md §5):
 
 With ``n_subiterations = k > 0`` (strong coupling) steps 2-4 are repeated ``k`` more times, each
 from the same state at ``t``, on a structure at ``t + dt`` relaxed between the previous input and
-output (Aitken's dynamic relaxation, starting from ``relaxation``), so the aerodynamic and
-structural states at ``t + dt`` agree; the last fixed-point residual of the structure is
-reported. Relaxation matters when light members carry large aerodynamic added mass: on the
+output (Aitken's dynamic relaxation, starting from ``relaxation``; or, with ``quasi_newton``,
+interface quasi-Newton IQN-ILS, whose least-squares inverse Jacobian of the passes so far
+cancels several modes of either sign at once where Aitken's single factor cannot), so the
+aerodynamic and structural states at ``t + dt`` agree; the last fixed-point residual of the
+structure is reported, and with ``coupling_tolerance`` the passes stop once one moves the
+structure by less. All passes are one traced pass inside a loop (one compilation).
+Relaxation matters when light members carry large aerodynamic added mass: on the
 ``hale`` aircraft the tail and fin (0.08 kg/m, 1 m chord) have about as much added mass as
 structural mass in roll, and the weakly coupled march (and plain Gauss-Seidel sub-iterations)
 is then unstable at a growth of about 1.2 per step, whatever ``dt`` (the classic added-mass
@@ -77,7 +81,10 @@ class CoupledSettings(eqx.Module):
     convection (prescribed, free or frozen); ``n_subiterations``: 0 = weak (loose) coupling, k > 0
     = strong coupling with k extra aero-structure passes per step; ``relaxation``: the first
     sub-iteration's under-relaxation factor (0 < relaxation <= 1; later ones by Aitken's rule,
-    module docstring); ``m_wake``: wake rows (fixed
+    module docstring); ``quasi_newton``: accelerate the sub-iterations by interface
+    quasi-Newton (IQN-ILS) instead of Aitken's rule; ``coupling_tolerance`` (m): skip the
+    remaining sub-iterations once a pass moved the structure by less (0: always all of them);
+    ``m_wake``: wake rows (fixed
     wake length ``m_wake U dt``); ``far_wake``: close the wake with a semi-infinite last row
     (default; :mod:`jaxsharp.uvlm._wake`), as the steady horseshoe wake of trim and the static
     solution does. Without it the truncated wake ends in a starting vortex ``m_wake U dt``
@@ -91,16 +98,24 @@ class CoupledSettings(eqx.Module):
     relaxation: float = eqx.field(static=True)
     m_wake: int = eqx.field(static=True)
     far_wake: bool = eqx.field(static=True)
+    quasi_newton: bool = eqx.field(static=True)
+    coupling_tolerance: float = eqx.field(static=True)
 
     def __init__(self, newmark: Newmark | None = None, *, wake: WakeConvection | None = None,
                  n_subiterations: int = 0, relaxation: float = 0.5, m_wake: int = 40,
-                 free_flying: bool = True, far_wake: bool = True):
+                 free_flying: bool = True, far_wake: bool = True, quasi_newton: bool = False,
+                 coupling_tolerance: float = 0.0):
         self.newmark = (Newmark(free_flying=free_flying, reference_node=0) if newmark is None
                         else newmark)
         self.wake = PrescribedWake() if wake is None else wake
         self.n_subiterations = int(n_subiterations)
         self.m_wake = int(m_wake)
         self.far_wake = bool(far_wake)
+        self.quasi_newton = bool(quasi_newton)
+        self.coupling_tolerance = float(coupling_tolerance)
+        if not self.coupling_tolerance >= 0.0:
+            raise ValueError(f"CoupledSettings.coupling_tolerance (m) must be >= 0, got "
+                             f"{self.coupling_tolerance}.")
         self.relaxation = float(relaxation)
         if not 0.0 < self.relaxation <= 1.0:
             raise ValueError(f"CoupledSettings.relaxation must be in (0, 1], got "
@@ -234,6 +249,80 @@ def _relax(beam_in: DynamicState, beam_out: DynamicState, omega) -> DynamicState
                        mixed.quat_ga / jnp.linalg.norm(mixed.quat_ga))
 
 
+def _aitken_init(beam: DynamicState, settings):
+    """(previous fixed-point residual, previous relaxation factor) before the first pass."""
+    return jnp.zeros_like(_fixed_point_residual(beam, beam, 0.0)), jnp.asarray(
+        settings.relaxation, jnp.float64)
+
+
+def _aitken_update(k, beam_in, beam_out, acc, dt, relaxation):
+    """Next input of pass ``k >= 1`` by Aitken's dynamic relaxation (``relaxation`` first)."""
+    r_prev, omega = acc
+    r = _fixed_point_residual(beam_out, beam_in, dt)
+    dr = r - r_prev
+    den = jnp.dot(dr, dr)
+    aitken = -omega * jnp.dot(r_prev, dr) / jnp.where(den > 0.0, den, 1.0)
+    omega = jnp.where((k == 1) | (den <= 0.0), relaxation, jnp.clip(aitken, 0.05, 1.0))
+    return _relax(beam_in, beam_out, omega), (r, omega)
+
+
+def _interface_scales(beam: DynamicState, dt):
+    """Per-field scales that make a beam state a vector of lengths and angles: rates times
+    ``dt``, accelerations times ``dt^2`` (the quasi-Newton least squares weighs them alike)."""
+    return DynamicState(1.0, dt, dt**2, dt, dt, dt**2, dt**2, 1.0, 1.0)
+
+
+def _to_interface(beam: DynamicState, dt):
+    s = _interface_scales(beam, dt)
+    return jnp.concatenate([(a * b).reshape(-1) for a, b in zip(
+        jax.tree_util.tree_leaves(beam), jax.tree_util.tree_leaves(s), strict=True)])
+
+
+def _from_interface(x, like: DynamicState, dt) -> DynamicState:
+    leaves, treedef = jax.tree_util.tree_flatten(like)
+    scales = jax.tree_util.tree_leaves(_interface_scales(like, dt))
+    out, i = [], 0
+    for a, sc in zip(leaves, scales, strict=True):
+        out.append(x[i:i + a.size].reshape(a.shape) / sc)
+        i += a.size
+    beam = jax.tree_util.tree_unflatten(treedef, out)
+    return eqx.tree_at(lambda b: b.quat_ga, beam, beam.quat_ga / jnp.linalg.norm(beam.quat_ga))
+
+
+def _quasi_newton_init(beam: DynamicState, settings):
+    """Empty IQN-ILS history: differences of residuals ``V`` and of outputs ``W`` (m, n), the
+    previous residual and output (n,), the number of stored differences."""
+    n = _to_interface(beam, 1.0).size
+    m = settings.n_subiterations
+    z = jnp.zeros((m, n))
+    return z, z, jnp.zeros(n), jnp.zeros(n), jnp.zeros((), jnp.int32)
+
+
+def _quasi_newton_update(k, beam_in, beam_out, acc, dt, relaxation):
+    """Next input of pass ``k >= 1`` by interface quasi-Newton with least squares (IQN-ILS,
+    Degroote et al. 2009): the inverse Jacobian of the fixed-point residual ``r = H(x) - x``
+    is approximated from the differences of the passes so far, ``x+ = H(x) + W c`` with ``c``
+    minimizing ``|V c + r|``; the first update is the relaxation ``x + relaxation r``. On an
+    affine map it is a Krylov method: it cancels modes of either sign at once (added-mass modes
+    with factors below -1 make the plain iteration diverge), which Aitken's single factor
+    cannot (tests/test_coupled_dynamics.py)."""
+    big_v, big_w, r_prev, out_prev, count = acc
+    x, x_out = _to_interface(beam_in, dt), _to_interface(beam_out, dt)
+    r = x_out - x
+    has_prev = count > 0
+    big_v = jnp.where(has_prev, jnp.roll(big_v, 1, axis=0).at[0].set(r - r_prev), big_v)
+    big_w = jnp.where(has_prev, jnp.roll(big_w, 1, axis=0).at[0].set(x_out - out_prev), big_w)
+    # least squares by the normal equations with unit-scaled columns (their norms fall by
+    # orders of magnitude as the passes converge) and a 1e-13 ridge; empty rows give c = 0
+    norms = jnp.sqrt(jnp.sum(big_v**2, axis=1))
+    d = jnp.where(norms > 0.0, 1.0 / jnp.where(norms > 0.0, norms, 1.0), 0.0)
+    gram = (d[:, None] * d[None, :]) * (big_v @ big_v.T) + 1e-13 * jnp.eye(d.size)
+    c = d * jnp.linalg.solve(gram, -d * (big_v @ r))
+    x_next = jnp.where(has_prev, x_out + big_w.T @ c, x + relaxation * r)
+    acc = (big_v, big_w, r, x_out, jnp.minimum(count + 1, big_v.shape[0]))
+    return _from_interface(x_next, beam_in, dt), acc
+
+
 def _check(model: AeroelasticModel, settings: CoupledSettings):
     if settings.newmark.free_flying != model.free_flying:
         raise ValueError(f"CoupledSettings.newmark.free_flying = {settings.newmark.free_flying} "
@@ -266,6 +355,14 @@ def _aero_structure_pass(model, state, beam_next, controls, thrust, dt, settings
     return beam, aero, loads, stats
 
 
+# traced once per step program: its second call (the loop body after the placeholder shapes) finds
+# the trace of the first in equinox's cache
+_pass = eqx.filter_jit(lambda beam_next, model, state, controls, thrust, dt, settings, u_inf_a,
+                       field, gravity_g: _aero_structure_pass(
+                           model, state, beam_next, controls, thrust, dt, settings, u_inf_a,
+                           field, gravity_g))
+
+
 def coupled_step(model: AeroelasticModel, state: CoupledState, controls, thrust, dt,
                  settings: CoupledSettings, *, u_inf_a=None, field=None
                  ) -> tuple[CoupledState, CoupledOutputs]:
@@ -285,31 +382,41 @@ def coupled_step(model: AeroelasticModel, state: CoupledState, controls, thrust,
     u_inf_a = jnp.zeros(3) if u_inf_a is None else jnp.asarray(u_inf_a, jnp.float64)
     gravity_g = jnp.stack([0.0, 0.0, -model.gravity])
 
-    beam, aero, loads, stats = _aero_structure_pass(
-        model, state, predict_state(state.beam, dt), controls, thrust, dt, settings, u_inf_a, field,
-        gravity_g)
-    beam_in = predict_state(state.beam, dt)
-    change = jnp.max(jnp.abs(beam.q[:, :3] - beam_in.q[:, :3]))
-    if settings.n_subiterations:
-        def body(k, carry):
-            beam_in, r_prev, omega, beam, aero, loads, stats, _ = carry
-            r = _fixed_point_residual(beam, beam_in, dt)
-            dr = r - r_prev
-            den = jnp.dot(dr, dr)
-            aitken = -omega * jnp.dot(r_prev, dr) / jnp.where(den > 0.0, den, 1.0)
-            omega = jnp.where((k == 0) | (den <= 0.0), settings.relaxation,
-                              jnp.clip(aitken, 0.05, 1.0))
-            beam_in = _relax(beam_in, beam, omega)
-            out = _aero_structure_pass(model, state, beam_in, controls, thrust, dt, settings,
-                                       u_inf_a, field, gravity_g)
-            return (beam_in, r, omega, *out,
-                    jnp.max(jnp.abs(out[0].q[:, :3] - beam_in.q[:, :3])))
+    beam_pred = predict_state(state.beam, dt)
+    args = (model, state, controls, thrust, dt, settings, u_inf_a, field, gravity_g)
+    if not settings.n_subiterations:
+        beam, aero, loads, stats = _pass(beam_pred, *args)
+        change = jnp.max(jnp.abs(beam.q[:, :3] - beam_pred.q[:, :3]))
+    else:
+        # All 1 + n_subiterations passes are one traced (and compiled) pass in the loop: pass 0
+        # starts from the predictor, pass k > 0 from the accelerated previous input/output.
+        update, acc0 = (_quasi_newton_update, _quasi_newton_init(beam_pred, settings)) \
+            if settings.quasi_newton else (_aitken_update, _aitken_init(beam_pred, settings))
 
-        r0 = _fixed_point_residual(beam, beam_in, dt)
-        carry = (beam_in, jnp.zeros_like(r0), jnp.asarray(settings.relaxation), beam, aero,
-                 loads, stats, change)
-        _, _, _, beam, aero, loads, stats, change = jax.lax.fori_loop(
-            0, settings.n_subiterations, body, carry)
+        def one_pass(k, carry):
+            beam_in, acc, beam, aero, loads, stats, _ = carry
+            nxt, acc_next = update(k, beam_in, beam, acc, dt, settings.relaxation)
+            first = k == 0
+            pick = lambda a, b: jax.tree_util.tree_map(  # noqa: E731
+                lambda x, y: jnp.where(first, x, y), a, b)
+            beam_in, acc = pick(beam_pred, nxt), pick(acc0, acc_next)
+            out = _pass(beam_in, *args)
+            return (beam_in, acc, *out, jnp.max(jnp.abs(out[0].q[:, :3] - beam_in.q[:, :3])))
+
+        if settings.coupling_tolerance > 0.0:
+            # the remaining passes are skipped once a pass changed the structure by less than
+            # the tolerance (a cond, so the march stays reverse-differentiable)
+            def body(k, carry):
+                return jax.lax.cond((k > 0) & (carry[-1] < settings.coupling_tolerance),
+                                    lambda c: c, lambda c: one_pass(k, c), carry)
+        else:
+            body = one_pass
+
+        placeholder = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype),
+                                             jax.eval_shape(_pass, beam_pred, *args))
+        carry = (beam_pred, acc0, beam_pred, *placeholder[1:], jnp.asarray(jnp.inf))
+        _, _, beam, aero, loads, stats, change = jax.lax.fori_loop(
+            0, 1 + settings.n_subiterations, body, carry)
 
     new = CoupledState(beam, aero, controls)
     return new, _outputs(model, new, loads, thrust, stats.result, stats.steps, change)

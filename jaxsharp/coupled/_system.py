@@ -114,6 +114,14 @@ class AbstractCoupling(eqx.Module):
     def relaxation(self) -> float:
         return 1.0
 
+    @property
+    def quasi_newton(self) -> bool:
+        return False
+
+    @property
+    def tolerance(self) -> float:
+        return 0.0
+
 
 class Weak(AbstractCoupling):
     """Loose coupling: one aerodynamic pass on the Newmark predictor of the structure at
@@ -129,11 +137,14 @@ class Weak(AbstractCoupling):
 class Strong(AbstractCoupling):
     """Strong coupling: ``n_subiterations`` more aero-structure passes per step, each from the
     same state at ``t``, on a structure at ``t + dt`` relaxed between the previous pass's input
-    and output (Aitken's dynamic relaxation starting from ``relaxation``, 0 < relaxation <= 1).
-    ``Strong()`` (2 passes from 0.5) is the march of ``hale`` in the CLI and the tests."""
+    and output (Aitken's dynamic relaxation starting from ``relaxation``, 0 < relaxation <= 1);
+    with ``tolerance`` > 0 (m) the remaining passes are skipped once a pass moved the structure
+    by less. ``Strong()`` (2 passes from 0.5) is the march of ``hale`` in the CLI and the
+    tests."""
 
     n_subiterations: int = eqx.field(default=2, static=True)
     relaxation: float = eqx.field(default=0.5, static=True)
+    tolerance: float = eqx.field(default=0.0, static=True)
 
     def __check_init__(self):
         if not (isinstance(self.n_subiterations, int) and self.n_subiterations >= 1):
@@ -143,6 +154,25 @@ class Strong(AbstractCoupling):
         if not 0.0 < self.relaxation <= 1.0:
             raise ValueError(f"Strong.relaxation (first pass's under-relaxation factor) must be "
                              f"in (0, 1], got {self.relaxation!r}.")
+        if not (isinstance(self.tolerance, (int, float)) and self.tolerance >= 0.0):
+            raise ValueError(f"Strong.tolerance (m; skip the remaining passes once one moves the "
+                             f"structure by less) must be >= 0, got {self.tolerance!r}.")
+
+
+class QuasiNewton(Strong):
+    """Strong coupling accelerated by interface quasi-Newton (IQN-ILS): up to
+    ``n_subiterations`` more passes, each input ``H(x) + W c`` from the least-squares inverse
+    Jacobian of the fixed-point residual built from the passes so far (the first relaxed by
+    ``relaxation``), skipping the rest once a pass moved the structure by less than
+    ``tolerance`` (m). After a velocity kick of the coarse ``hale`` it reaches round-off in
+    fewer passes than Aitken's relaxation (README, "The free aircraft flies")."""
+
+    n_subiterations: int = eqx.field(default=8, static=True)
+    tolerance: float = eqx.field(default=1e-10, static=True)
+
+    @property
+    def quasi_newton(self) -> bool:
+        return True
 
 
 def default_coupling(model: AeroelasticModel) -> AbstractCoupling:
@@ -254,7 +284,9 @@ class CoupledSystem(eqx.Module):
         n, omega = settings.n_subiterations, settings.relaxation
         return cls(model, dt, u_inf_a=u_inf_a,
                    integrator=NewmarkBeta.from_newmark(settings.newmark), wake=settings.wake,
-                   coupling=Strong(n, omega) if n else Weak(), m_wake=settings.m_wake,
+                   coupling=((QuasiNewton if settings.quasi_newton else Strong)(
+                       n, omega, settings.coupling_tolerance) if n else Weak()),
+                   m_wake=settings.m_wake,
                    far_wake=settings.far_wake)
 
     @property
@@ -263,7 +295,8 @@ class CoupledSystem(eqx.Module):
         return CoupledSettings(self.integrator.for_model(self.model), wake=self.wake,
                                n_subiterations=self.coupling.n_subiterations,
                                relaxation=self.coupling.relaxation, m_wake=self.m_wake,
-                               far_wake=self.far_wake)
+                               far_wake=self.far_wake, quasi_newton=self.coupling.quasi_newton,
+                               coupling_tolerance=self.coupling.tolerance)
 
     def init(self, *, q=None, q_dot=None, v_a=None, w_a=None, quat_ga=None, position_g=None,
              controls=None, thrust=None, gust=None, steady_wake: bool = True) -> SystemState:
