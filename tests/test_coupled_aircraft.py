@@ -31,6 +31,7 @@ from jaxsharp.coupled import (
     trim,
     trimmed_initial_state,
 )
+from jaxsharp.coupled._system import _strong
 
 M_CHORD = 2
 DT = 1.0 / M_CHORD / HALE_SPEED  # U dt = one panel chord
@@ -49,11 +50,15 @@ def _settings(model, n_subiterations=6):
 
 
 @eqx.filter_jit
-def _march(model, s0, controls, thrust, dt):
-    """The one compiled march of this file (N_10S steps; the time step, the model's floats, the
-    initial state and the inputs are traced)."""
+def _march_jit(model, s0, controls, thrust, dt):
     return coupled_simulate(model, s0, dt, N_10S, _settings(model), controls=controls,
                             thrust=thrust, throw=False)
+
+
+def _march(*args):
+    """The one compiled march of this file (N_10S steps; the time step, the model's floats, the
+    initial state and the inputs are traced, made strong float64 so that every call matches)."""
+    return _march_jit(*_strong(args))
 
 
 def _trimmed_march(model, sol, controls):
