@@ -23,9 +23,10 @@ _SERIES_PHI2 = 1e-2  # |psi|^2 below which the Taylor series is used (error < 1e
 def skew(v: Float[Array, "3"]) -> Float[Array, "3 3"]:
     """Skew-symmetric matrix with ``skew(a) @ b == cross(a, b)``.
 
-    One contraction with the (negated) Levi-Civita tensor, so that every derivative of it is one
-    contraction too (the beam's Newton matrix differentiates rotations three times)."""
-    return jnp.einsum("ijk,k->ij", _SKEW.astype(v.dtype), v)
+    A product with the (negated) Levi-Civita tensor summed over its last index: every
+    derivative of it is the same two fusible operations (the beam's Newton matrix
+    differentiates rotations three times)."""
+    return jnp.sum(jnp.asarray(_SKEW, v.dtype) * v, axis=-1)
 
 
 def unskew(m: Float[Array, "3 3"]) -> Float[Array, "3"]:
