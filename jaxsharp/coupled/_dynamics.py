@@ -266,21 +266,21 @@ def _aitken_update(k, beam_in, beam_out, acc, dt, relaxation):
     return _relax(beam_in, beam_out, omega), (r, omega)
 
 
-def _interface_scales(beam: DynamicState, dt):
+def _interface_scales(dt):
     """Per-field scales that make a beam state a vector of lengths and angles: rates times
     ``dt``, accelerations times ``dt^2`` (the quasi-Newton least squares weighs them alike)."""
     return DynamicState(1.0, dt, dt**2, dt, dt, dt**2, dt**2, 1.0, 1.0)
 
 
 def _to_interface(beam: DynamicState, dt):
-    s = _interface_scales(beam, dt)
+    s = _interface_scales(dt)
     return jnp.concatenate([(a * b).reshape(-1) for a, b in zip(
         jax.tree_util.tree_leaves(beam), jax.tree_util.tree_leaves(s), strict=True)])
 
 
 def _from_interface(x, like: DynamicState, dt) -> DynamicState:
     leaves, treedef = jax.tree_util.tree_flatten(like)
-    scales = jax.tree_util.tree_leaves(_interface_scales(like, dt))
+    scales = jax.tree_util.tree_leaves(_interface_scales(dt))
     out, i = [], 0
     for a, sc in zip(leaves, scales, strict=True):
         out.append(x[i:i + a.size].reshape(a.shape) / sc)
