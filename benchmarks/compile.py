@@ -12,7 +12,10 @@ Each entry point is measured in fresh interpreters sharing one new, empty cache 
   compiling what JAX does not persist, one run);
 - ``steady``: median of ``--repeats`` further calls in that second process (nothing compiles);
 - ``off`` (``--baseline``): first call with the cache turned off (``JAXSHARP_COMPILATION_CACHE=0``),
-  in the same run, so ``empty - off`` is the cost of writing the entries.
+  in the same run, so ``empty - off`` is the cost of writing the entries;
+- ``no flag`` and ``steady`` after it (``--xla``): first call with an empty cache and steady run
+  without the XLA flag jaxsharp sets (``JAXSHARP_XLA_FLAGS=0``, jaxsharp._xla), in the same run:
+  the baseline of what the flag does to compile and run time.
 
 "First call" includes building the model (the small eager programs of the set-up compile too)
 and excludes starting Python and importing jaxsharp, which ``proc e`` and ``proc w`` include
@@ -261,7 +264,7 @@ def _entries(path):
     return len(files), sum(os.path.getsize(f) for f in files) / 2**20
 
 
-def measure(name, quick, repeats, baseline):
+def measure(name, quick, repeats, baseline, xla=False):
     env = {k: v for k, v in os.environ.items()
            if not k.startswith(("JAXSHARP_", "JAX_COMPILATION_CACHE", "JAX_PERSISTENT_CACHE"))}
     with tempfile.TemporaryDirectory(prefix="jaxsharp-compile-bench-") as tmp:
@@ -270,17 +273,25 @@ def measure(name, quick, repeats, baseline):
         assert empty["cache_dir"] == tmp, empty
         n_entries, megabytes = _entries(tmp)
         warm = _process(name, quick, repeats, env)
+    no_flag = None
+    if xla:
+        with tempfile.TemporaryDirectory(prefix="jaxsharp-compile-bench-") as tmp:
+            no_flag = _process(name, quick, repeats, env | {"JAXSHARP_CACHE_DIR": tmp,
+                                                            "JAXSHARP_XLA_FLAGS": "0"})
     off = None
     if baseline:
         off = _process(name, quick, 0, env | {"JAXSHARP_COMPILATION_CACHE": "0"})
         assert off["cache_dir"] is None, off
-    return dict(name=name, empty=empty, warm=warm, off=off, entries=n_entries, mb=megabytes)
+    return dict(name=name, empty=empty, warm=warm, off=off, no_flag=no_flag, entries=n_entries,
+                mb=megabytes)
 
 
-def _print_row(r, baseline):
+def _print_row(r, baseline, xla=False):
     label, _, target = ENTRIES[r["name"]]
     e, w = r["empty"], r["warm"]
     off = f"{r['off']['first_s']:>7.1f}" if baseline else ""
+    if xla:
+        off += f"{r['no_flag']['first_s']:>9.1f}{r['no_flag']['steady_s']:>9.3f}"
     print(f"{label:<28}{e['size']:>20}{off}{e['first_s']:>8.1f}{w['first_s']:>8.1f}"
           f"{w['steady_s']:>9.3f}{e['first_s'] / w['first_s']:>7.1f}x{r['entries']:>6d}"
           f"{r['mb']:>7.1f}{e['process_s']:>8.1f}{w['process_s']:>8.1f}  {target}", flush=True)
@@ -293,6 +304,8 @@ def main(argv=None) -> int:
     p.add_argument("--demo", action="store_true", help="add jaxsharp demo (minutes)")
     p.add_argument("--baseline", action="store_true",
                    help="also the first call with the cache off (one more process per row)")
+    p.add_argument("--xla", action="store_true",
+                   help="also without jaxsharp's XLA flag (empty cache and steady; jaxsharp._xla)")
     p.add_argument("--repeats", type=int, default=3, help="steady-run repetitions")
     p.add_argument("--worker", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
@@ -304,6 +317,8 @@ def main(argv=None) -> int:
           f"{os.getloadavg()[0]:.1f}, {'quick' if args.quick else 'full'} meshes; times in s "
           "(first call: model set-up + tracing + compilation or cache read + one run)")
     off = f"{'off':>7}" if args.baseline else ""
+    if args.xla:
+        off += f"{'no flag':>9}{'steady':>9}"
     head = (f"{'entry point':<28}{'size':>20}{off}{'empty':>8}{'warm':>8}{'steady':>9}"
             f"{'c/w':>8}{'files':>6}{'MB':>7}{'proc e':>8}{'proc w':>8}  target")
     print(head)
@@ -311,7 +326,7 @@ def main(argv=None) -> int:
     for name in names:
         try:
             _print_row(measure(name, args.quick, max(args.repeats, 1) if name != "demo" else 1,
-                               args.baseline), args.baseline)
+                               args.baseline, args.xla), args.baseline, args.xla)
         except RuntimeError as err:
             print(f"{ENTRIES[name][0]:<28} failed: {str(err).splitlines()[-1]}", flush=True)
     print(f"load average at the end {os.getloadavg()[0]:.1f}")

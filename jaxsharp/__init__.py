@@ -2,7 +2,9 @@
 
 Importing jaxsharp enables JAX's 64-bit mode (``jax_enable_x64``): every model and solver works
 in float64, and JAX's persistent compilation cache in a per-user directory (:mod:`jaxsharp._cache`:
-``JAXSHARP_CACHE_DIR`` moves it, ``JAXSHARP_COMPILATION_CACHE=0`` turns it off). Frames, axes and
+``JAXSHARP_CACHE_DIR`` moves it, ``JAXSHARP_COMPILATION_CACHE=0`` turns it off), and an XLA
+flag that halves compile times (:mod:`jaxsharp._xla`, ``JAXSHARP_XLA_FLAGS=0`` leaves
+``XLA_FLAGS`` alone). Frames, axes and
 units are documented once in :mod:`jaxsharp.conventions`.
 """
 
@@ -11,6 +13,10 @@ import os as _os
 # Small dense LU factorizations (a few hundred unknowns) are slower with OpenBLAS threads that spin
 # on a shared CPU; takes effect only if numpy/scipy were not imported before jaxsharp.
 _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from ._xla import configure_xla_flags as _configure_xla_flags  # noqa: E402
+
+_configure_xla_flags()  # before JAX creates its CPU client (jaxsharp._xla)
 
 import jax as _jax  # noqa: E402
 

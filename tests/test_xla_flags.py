@@ -1,0 +1,57 @@
+"""The XLA flag that ``import jaxsharp`` adds to ``XLA_FLAGS`` (jaxsharp._xla)."""
+
+import json
+import os
+import subprocess
+import sys
+
+from jaxsharp._xla import FLAG, configure_xla_flags
+
+
+def test_flag_added_to_empty_and_to_existing_flags():
+    env = {}
+    assert configure_xla_flags(env) and env["XLA_FLAGS"] == FLAG
+    env = {"XLA_FLAGS": "--xla_cpu_enable_fast_math=false"}
+    assert configure_xla_flags(env)
+    assert env["XLA_FLAGS"] == f"--xla_cpu_enable_fast_math=false {FLAG}"
+    assert not configure_xla_flags(env) and env["XLA_FLAGS"].count(FLAG) == 1  # added once
+
+
+def test_users_choice_and_off_switch_are_kept():
+    own = {"XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"}
+    assert not configure_xla_flags(own)
+    assert own["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true"
+    for off in ("0", "false", "No", " off "):
+        env = {"JAXSHARP_XLA_FLAGS": off}
+        assert not configure_xla_flags(env) and "XLA_FLAGS" not in env
+
+
+_CHILD = """
+import json, os
+import jax, jax.numpy as jnp
+import jaxsharp
+x = jax.jit(lambda x: jnp.sin(x) @ x)(jnp.ones((3, 3)))
+d = jax.config.jax_compilation_cache_dir
+print(json.dumps({"flags": os.environ.get("XLA_FLAGS"), "sum": float(x.sum()),
+                  "entries": sorted(f for f in os.listdir(d) if "lambda" in f)}))
+"""
+
+
+def _child(tmp_path, **env):
+    clean = {k: v for k, v in os.environ.items()
+             if not k.startswith(("JAXSHARP_", "JAX_COMPILATION_CACHE", "XLA_FLAGS"))}
+    clean |= {"JAX_PLATFORMS": "cpu", "JAXSHARP_CACHE_DIR": str(tmp_path / "cache")}
+    out = subprocess.run([sys.executable, "-c", _CHILD], env=clean | env, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_flag_reaches_the_compiler_in_a_fresh_process(tmp_path):
+    """With the flag, the same program gets another persistent-cache entry (JAX hashes
+    ``XLA_FLAGS`` into the key) and the same result."""
+    on = _child(tmp_path)
+    assert on["flags"] == FLAG and len(on["entries"]) == 1
+    off = _child(tmp_path, JAXSHARP_XLA_FLAGS="0")
+    assert off["flags"] is None and off["sum"] == on["sum"]
+    assert len(off["entries"]) == 2  # a second key: the flag changed what XLA was asked
