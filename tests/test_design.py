@@ -302,14 +302,15 @@ def test_optimize_divergence_and_deflection(aircraft, spar):
 
 
 def test_cli_design_json(capsys):
-    """``jaxsharp design hale --no-flutter --no-check --json`` on the small mesh (the same
-    compiled programs as above) prints one JSON object with the optimum."""
+    """``jaxsharp design hale --no-flutter --no-check --json`` on the small mesh prints one JSON
+    object with the optimum. ``--wing-chordwise 1``: the clamped wing of the tests above (the
+    CLI's default is 4 panels), so the divergence programs are theirs, not compiled again."""
     import json
 
     from jaxsharp.cli import main
 
     assert main(["design", "hale", "--no-flutter", "--no-check", "--iterations", "3",
-                 "--json"]) == 0
+                 "--wing-chordwise", "1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["case"] == "hale" and out["n_iterations"] <= 3
     assert out["wing_mass_kg"] < out["baseline_wing_mass_kg"]
