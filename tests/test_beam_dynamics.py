@@ -40,8 +40,40 @@ def vibrating_spinning_state(model, settings):
     y = model.node_positions_a[:, 1]
     q_dot = jnp.zeros((model.n_nodes, 6)).at[:, 2].set(0.3 * (y**2 - 1 / 3)).at[:, 3].set(
         0.6 * y)
+    # zero gravity as an array (not None): the program of the free fall's initial state
     return bd.initial_state(model, settings, bm.zero_loads(model), q_dot=q_dot,
-                            w_a=jnp.array([0.5, 0.2, 1.0]), v_a=jnp.array([1.0, 0.0, 0.3]))
+                            w_a=jnp.array([0.5, 0.2, 1.0]), v_a=jnp.array([1.0, 0.0, 0.3]),
+                            gravity_g=jnp.zeros(3))
+
+
+# One free-flying beam and integrator for the free-flight tests (Jacobian, step residual,
+# conservation, free fall): they share the compiled initial state (consistent accelerations) and
+# the conservation and free-fall checks one compiled march of _SEGMENT steps (model, state,
+# loads, dt and gravity traced), chained for longer runs.
+FREE_ELEMENTS, FREE_REFERENCE = 4, 2
+FREE_SETTINGS = bd.Newmark(free_flying=True, reference_node=FREE_REFERENCE)
+_SEGMENT = 20
+_march = eqx.filter_jit(lambda model, state, loads, dt, t0, gravity: bd.simulate(
+    model, state, loads, dt, _SEGMENT, FREE_SETTINGS, gravity, t0))
+
+
+def free_simulate(model, state, loads, dt, n_steps, gravity):
+    """``bd.simulate(model, state, loads, dt, n_steps, FREE_SETTINGS, gravity)`` as
+    ``n_steps / _SEGMENT`` calls of the one compiled segment march, each from the last state."""
+    assert n_steps % _SEGMENT == 0
+    dt = jnp.asarray(dt, jnp.float64)
+    parts = []
+    for k in range(n_steps // _SEGMENT):
+        sol = _march(model, state, loads, dt, dt * (k * _SEGMENT), gravity)
+        state = jax.tree_util.tree_map(lambda a: a[-1], sol.states)
+        parts.append(sol)
+    cat = lambda *a: jnp.concatenate(a)  # noqa: E731
+    drop_first = lambda tree: jax.tree_util.tree_map(lambda a: a[1:], tree)  # noqa: E731
+    ts = cat(parts[0].ts, *(p.ts[1:] for p in parts[1:]))
+    states = jax.tree_util.tree_map(cat, parts[0].states,
+                                    *(drop_first(p.states) for p in parts[1:]))
+    stats = jax.tree_util.tree_map(cat, *(p.stats for p in parts))
+    return bd.DynamicsSolution(ts, states, stats)
 
 
 def loaded(model):
@@ -60,16 +92,19 @@ def loaded(model):
 def test_elementwise_jacobian_matches_jacfwd(free_flying):
     # The Newton matrix assembled from per-element / per-node jacfwd blocks equals jax.jacfwd of
     # the whole step residual to round-off (rtol 1e-10): same derivatives. With a lumped
-    # mass, follower and dead loads, gravity at a tilted attitude, damping of both kinds.
-    model = free_beam(5, lumped=True)
+    # mass, follower and dead loads, gravity at a tilted attitude, damping of both kinds. The
+    # free-flight tests' beam; the state (any state: the matrices are compared where they are
+    # evaluated) is their initial one, from the same compiled initial-state program.
+    model = free_beam(FREE_ELEMENTS, lumped=True)
     if not free_flying:
         model = bm.BeamModel(model.node_positions_a, model.element_frames_ab, model.stiffness,
                              model.mass, np.asarray(model.element_nodes), (0,),
                              model.lumped_nodes, model.lumped_mass, model.lumped_offset_a,
                              model.lumped_inertia)
-    settings = bd.Newmark(0.02, 1e-3, free_flying=free_flying, reference_node=2)
+    settings = bd.Newmark(0.02, 1e-3, free_flying=free_flying, reference_node=FREE_REFERENCE)
     gravity = jnp.array([0.0, 0.0, -9.81])
-    state = vibrating_spinning_state(model, settings)
+    state = vibrating_spinning_state(model, FREE_SETTINGS if free_flying else bd.Newmark(
+        reference_node=FREE_REFERENCE))
     state = eqx.tree_at(lambda s: s.quat_ga, state, rotation.euler_to_quat(
         jnp.array([0.1, 0.2, 0.3])))
     loads = loaded(model)
@@ -96,8 +131,8 @@ def test_elementwise_jacobian_matches_jacfwd(free_flying):
 def test_step_satisfies_residual_and_linearises():
     # newmark_residual vanishes at the state from newmark_step (to the Newton tolerance, scaled
     # by the residual's force level) and jax.jacfwd of it gives the square E = dR/dx_{n+1}.
-    model = free_beam(3)
-    settings = bd.Newmark(free_flying=True, reference_node=0)
+    model = free_beam(FREE_ELEMENTS, lumped=True)
+    settings = FREE_SETTINGS
     state = vibrating_spinning_state(model, settings)
     loads = loaded(model)
     gravity = jnp.array([0.0, 0.0, -9.81])
@@ -217,11 +252,10 @@ def test_numerical_damping_decays_like_amplification_matrix():
 
 @pytest.fixture(scope="module")
 def free_flight_run():
-    model = free_beam(4, lumped=True)
-    settings = bd.Newmark(free_flying=True, reference_node=2)
-    state = vibrating_spinning_state(model, settings)
-    sol = jax.jit(lambda s: bd.simulate(model, s, bm.zero_loads(model), 0.002, 2000,
-                                        settings))(state)
+    model = free_beam(FREE_ELEMENTS, lumped=True)
+    state = vibrating_spinning_state(model, FREE_SETTINGS)
+    # no gravity (zero, as the array the free fall's march takes)
+    sol = free_simulate(model, state, bm.zero_loads(model), 0.002, 2000, jnp.zeros(3))
     return model, sol
 
 
@@ -260,12 +294,14 @@ def test_free_fall_under_gravity():
     # A free beam released at rest under uniform gravity falls rigidly with g: position_g =
     # -1/2 g t^2 (trapezoidal position, constant acceleration: exact to round-off) and no
     # deformation; the orientation (pitched, rolled) must not matter.
-    model = free_beam(3, lumped=True)
-    settings = bd.Newmark(free_flying=True, reference_node=0)
+    # (the free-flight beam and compiled march: 20 steps)
+    model = free_beam(FREE_ELEMENTS, lumped=True)
+    settings = FREE_SETTINGS
     gravity = jnp.array([0.0, 0.0, -9.81])
     quat = rotation.euler_to_quat(jnp.array([0.3, -0.2, 0.5]))
-    state = bd.initial_state(model, settings, quat_ga=quat, gravity_g=gravity)
-    sol = bd.simulate(model, state, bm.zero_loads(model), 0.05, 20, settings, gravity)
+    state = bd.initial_state(model, settings, bm.zero_loads(model), quat_ga=quat,
+                             gravity_g=gravity)
+    sol = free_simulate(model, state, bm.zero_loads(model), 0.05, 20, gravity)
     t = sol.ts[-1]
     np.testing.assert_allclose(sol.states.position_g[-1], [0.0, 0.0, -0.5 * 9.81 * t**2],
                                atol=1e-9)
@@ -394,10 +430,13 @@ def test_no_retrace_and_bad_input():
 def test_forward_mode_through_the_step_matches_finite_differences():
     # jax.jacfwd through newmark_solve (implicit-function jvp; the Newton diagnostics carry
     # symbolic-zero tangents) against central differences of the initial rates: rtol 1e-5
-    # (FD truncation with h = 1e-6 on a 3-element clamped beam, Newton tolerance 1e-9).
-    model = bm.patil_wing_beam(3, ea=1e7, ga=1e7)
+    # (FD truncation with h = 1e-6 on the flap tests' 8-element clamped Patil beam, Newton
+    # tolerance 1e-9). The initial accelerations come from the flap tests' compiled initial
+    # state (c_s = 0 traced: the same accelerations as without the damping term).
+    model = bm.patil_wing_beam(8, ea=1e7, ga=1e7)
     settings = bd.Newmark()
-    state = bd.initial_state(model, settings, q_dot=jnp.zeros((4, 6)).at[1:, 2].set(0.1))
+    state = bd.initial_state(model, bd.Newmark(0.0, 0.0),
+                             q_dot=jnp.zeros((9, 6)).at[1:, 2].set(0.1))
     loads = bm.zero_loads(model)
 
     def tip(qd):
