@@ -5,8 +5,9 @@ element-assembled tangent and a dense LU solve (lineax), stepping the loads (all
 included) through ``n_load_steps`` equal factors in a ``lax.scan``. After every Newton update the
 nodal CRVs are rescaled to ``|psi| <= pi`` (``crv_rescale``), so rotations of several turns are
 fine. Derivatives of the solution with respect to every array leaf of the model and the loads come
-from the implicit function theorem at the converged state (``optimistix.internal.implicit_jvp``),
-in forward and reverse mode; the iterations themselves are never differentiated.
+from the implicit function theorem at the converged state
+(:func:`jaxsharp._implicit.implicit_root`), in forward and reverse mode; the iterations
+themselves are never differentiated.
 """
 
 from __future__ import annotations
@@ -16,10 +17,10 @@ import jax
 import jax.numpy as jnp
 import lineax as lx
 import numpy as np
-import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
 from .. import results
+from .._implicit import implicit_root
 from ..rotation import crv_rescale
 from ._energy import _load_data, _residual_and_tangent, static_residual
 from ._model import BeamLoads, BeamModel, check_loads, free_dofs, from_free, reference_state
@@ -70,7 +71,7 @@ def _step_scale(dx, rot_mask, max_rotation):
 
 def _newton_primal(inputs):
     """(x_free, (n_steps, all_converged, finite)) by load-stepped Newton. Global function (for
-    implicit_jvp); the number of load steps, iteration cap and tolerances are traced values."""
+    implicit_root); the number of load steps, iteration cap and tolerances are traced values."""
     model, loads, x0, (n_load_steps, max_steps, rtol, atol, max_rotation) = inputs
     free = free_dofs(model)
     q_fixed = reference_state(model)
@@ -192,8 +193,8 @@ def _solve_static_impl(model, loads, q0, settings):
     q_start = reference_state(model) if q0 is None else jnp.asarray(q0, jnp.float64)
     x0 = jax.lax.stop_gradient(q_start.reshape(-1)[free])
     settings = jax.lax.stop_gradient(settings)
-    x, (n_steps, done, finite) = optx.internal.implicit_jvp(
-        _newton_primal, _newton_rewrite, (model, loads, x0, settings), frozenset(), lx.LU())
+    x, (n_steps, done, finite) = implicit_root(_newton_primal, _newton_rewrite,
+                                               (model, loads, x0, settings), lx.LU())
     q = from_free(model, x, reference_state(model))
     res = _newton_rewrite(jax.lax.stop_gradient(x), None, jax.lax.stop_gradient(
         (model, loads, x0, settings)))

@@ -3,7 +3,7 @@
 Used by the coupled static aeroelastic solution and the trim: the residual is a pure function
 ``residual(x, args) -> (n,)``; the Jacobian is ``jax.jacfwd`` of it (exact), the linear solves
 are lineax LU, and derivatives of the root with respect to every array leaf of ``args`` come from
-the implicit function theorem (``optimistix.internal.implicit_jvp``), never from unrolling the
+the implicit function theorem (:mod:`jaxsharp._implicit`), never from unrolling the
 iterations. An optional ``project(x, args)`` maps iterates onto an equivalent representative
 (CRV rescaling) after every update.
 """
@@ -16,10 +16,10 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import lineax as lx
-import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
 from .. import results
+from .._implicit import implicit_root
 
 NEWTON_SUCCESS = results.SUCCESS
 """``NewtonSolution.result``: converged (alias of :data:`jaxsharp.results.SUCCESS`)."""
@@ -177,8 +177,8 @@ def newton_solve(residual: Callable, x0, args, *, max_steps: int = 30, atol: flo
         solver = lx.LU()
     else:  # P^-1 J is close to the identity: a few GMRES iterations
         solver = lx.GMRES(rtol=cfg.ift_rtol, atol=1e-14, restart=40, max_steps=200)
-    x, (n_steps, converged, finite, rnorm, _) = optx.internal.implicit_jvp(
-        _primal, _rewrite, (x0, args, cfg), frozenset(), solver)
+    x, (n_steps, converged, finite, rnorm, _) = implicit_root(_primal, _rewrite, (x0, args, cfg),
+                                                               solver)
     if approx_jacobian is None:
         rnorm = jnp.max(jnp.abs(cfg.residual(jax.lax.stop_gradient(x),
                                              jax.lax.stop_gradient(args), 1.0)))
