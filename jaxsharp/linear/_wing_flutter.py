@@ -82,9 +82,18 @@ class WingFlutter:
     check_dt_factor: float
 
 
+def _linearize(model, speed, panel_chord, settings, q0):
+    return linearize_clamped_wing(model, speed, settings, q=q0, panel_chord=panel_chord)
+
+
+# one jitted entry for every _Linearizer (floats, the model's arrays and q0 traced): a second
+# flutter analysis of a model of the same shape neither traces nor compiles again
+_linearize_jit = eqx.filter_jit(_linearize)
+
+
 class _Linearizer:
-    """One jitted linearization per time-step refinement (floats traced: every speed of a sweep
-    runs the same program)."""
+    """The jitted linearization of one wing (floats traced: every speed of a sweep and every
+    time-step refinement runs the same program)."""
 
     def __init__(self, model, m_wake, panel_chord):
         from ..beam import reference_state
@@ -95,8 +104,7 @@ class _Linearizer:
         q0 = reference_state(model.beam)
         self.model = model
         self.panel_chord = jnp.asarray(panel_chord, jnp.float64)
-        self._fn = eqx.filter_jit(
-            lambda m, u, pc: linearize_clamped_wing(m, u, settings, q=q0, panel_chord=pc))
+        self._fn = lambda m, u, pc: _linearize_jit(m, u, pc, settings, q0)
         self._cache = {}
 
     def refined(self, panel_chord):
