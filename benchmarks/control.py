@@ -1,0 +1,140 @@
+"""Gust-load-alleviation tuning benchmark (issue: PID control and optax tuning): one gradient of
+the tuning loss against one evaluation of the same loss, both in this run, its memory, and a
+whole tuning run.
+
+Run: ``.venv/bin/python benchmarks/control.py [--mesh small|stability] [--steps 2000]
+[--lengths 5] [--repeats 3] [--iterations 60]``.
+
+The linear gust model of the trimmed ``hale`` is built once (trim, linearization with gust
+inputs, balanced truncation; their times are reported but are not the subject). The loss is
+:func:`jaxsharp.control.gla_loss` of a P law on the root bending moment -> symmetric ailerons,
+over ``--lengths`` 1-cos gusts of 10-120 m, ``--steps`` steps each, on the full linear model
+and on its balanced truncation (the model :func:`~jaxsharp.control.tune_gla` is meant to tune
+on). Each row: compile (first call minus a steady call), median steady wall time of
+``--repeats`` calls, and the compiled program's temporary memory (XLA's memory analysis; the
+march keeps every step's state for the reverse pass). ``grad / loss`` is the ratio of the
+steady times, measured in the same run. Targets (issue 12): gradient <= 5x the loss; a whole
+tuning run under 2 minutes after compilation on the 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+MESHES = {
+    "small": dict(n_wing=8, n_tail=2, n_fin=1, n_fuselage=2, m_chordwise=1),
+    "stability": dict(n_wing=16, n_tail=4, n_fin=2, n_fuselage=5, m_chordwise=4),
+}
+S = ("root_bending_moment",)
+A = ("controls[aileron_sym]",)
+
+
+def _timed(fn, repeats):
+    import jax
+
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - t0)
+    steady = statistics.median(times)
+    return first - steady, steady
+
+
+def _temp_mb(jitted, *args):
+    try:
+        stats = jitted.lower(*args).compile().memory_analysis()
+        return stats.temp_size_in_bytes / 2**20
+    except Exception:  # noqa: BLE001  (memory analysis is not available on every backend)
+        return float("nan")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--mesh", choices=list(MESHES), default="small")
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--lengths", type=int, default=5)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--iterations", type=int, default=60)
+    args = p.parse_args(argv)
+
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+    import optax
+
+    from jaxsharp.cases import HALE_SPEED, hale
+    from jaxsharp.control import PID, closed_loop_stability, gla_loss, tune_gla
+    from jaxsharp.coupled import trim
+    from jaxsharp.encounter import balanced_truncation, linear_gust_model
+
+    intensity = 0.01 * HALE_SPEED
+    lengths = jnp.linspace(10.0, 120.0, args.lengths)
+    print(f"jax {jax.__version__}, {os.cpu_count()} CPU cores, load average "
+          f"{os.getloadavg()[0]:.1f}; hale mesh {args.mesh}, {args.lengths} gust lengths x "
+          f"{args.steps} steps")
+    t0 = time.perf_counter()
+    model = hale(**MESHES[args.mesh])
+    sol = trim(model, jnp.asarray(HALE_SPEED))
+    g = linear_gust_model(model, HALE_SPEED, m_wake=12 * MESHES[args.mesh]["m_chordwise"],
+                          trim_solution=sol)
+    t_model = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    rom = balanced_truncation(g).model
+    t_rom = time.perf_counter() - t0
+    print(f"gust model: {g.n_states} states, {t_model:.1f} s (trim + linearization, compile "
+          f"included); balanced truncation: {rom.n_states} states, {t_rom:.1f} s")
+
+    # the hand-tuned law's scale: the critical |Kp| of the P loop (bisection on the full model)
+    def unstable(k):
+        return closed_loop_stability(g, PID(-k), S, A).new_unstable > 0
+
+    lo, hi = 1e-5, 1e-1
+    while hi / lo > 1.01:
+        mid = float(np.sqrt(lo * hi))
+        lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
+    pid = PID(-0.25 * lo, Tf=0.1)
+
+    head = (f"{'row':<34}{'compile s':>10}{'steady s':>10}{'temp MB':>9}{'grad/loss':>10}")
+    print(head)
+    print("-" * len(head))
+    for name, model_ in (("full", g), ("ROM", rom)):
+        loss = gla_loss(model_, pid, S, A, lengths, intensity, args.steps, params=("Kp",))
+        value = eqx.filter_jit(lambda lo_, p_: lo_(p_)[0])
+        grad = eqx.filter_jit(lambda lo_, p_: eqx.filter_grad(lambda q: lo_(q)[0])(p_).Kp)
+        c_v, t_v = _timed(lambda: value(loss, pid), args.repeats)  # noqa: B023
+        c_g, t_g = _timed(lambda: grad(loss, pid), args.repeats)  # noqa: B023
+        m_v = _temp_mb(jax.jit(lambda lo_, k: lo_(eqx.tree_at(lambda p_: p_.Kp, pid, k))[0]),
+                       loss, pid.Kp)
+        m_g = _temp_mb(jax.jit(jax.grad(
+            lambda k, lo_: lo_(eqx.tree_at(lambda p_: p_.Kp, pid, k))[0])), pid.Kp, loss)
+        print(f"{'loss, ' + name + f' ({model_.n_states} states)':<34}{c_v:>10.1f}{t_v:>10.3f}"
+              f"{m_v:>9.1f}{'':>10}")
+        print(f"{'gradient, ' + name:<34}{c_g:>10.1f}{t_g:>10.3f}{m_g:>9.1f}"
+              f"{t_g / t_v:>9.2f}x", flush=True)
+
+    t0 = time.perf_counter()
+    res = tune_gla(rom, pid, S, A, lengths, intensity, args.steps, params=("Kp",),
+                   optimizer=optax.adam(0.01), n_iterations=args.iterations, validate=g)
+    wall = time.perf_counter() - t0
+    print(f"tuning on the ROM: {args.iterations} iterations, {res.wall_s:.1f} s loop "
+          f"({res.compile_s:.1f} s of it the first step, compile included; "
+          f"{res.wall_s - res.compile_s:.1f} s after), {wall:.1f} s with the validation on "
+          f"the full model; design-load reduction {res.design_reduction_percent:.1f} %, "
+          f"max aileron {res.max_command_deg:.2f} deg, feasible {res.feasible}")
+    print(f"targets: gradient <= 5x the loss; tuning < 120 s after compilation. Load average "
+          f"at the end {os.getloadavg()[0]:.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
