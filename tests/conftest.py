@@ -25,10 +25,11 @@ import jaxsharp  # noqa: E402,F401
 # by their compile time, and files sharing a compiled program (through the persistent cache)
 # sit in the same group so that the second one finds it: the small hale's linearization
 # (test_linear_aircraft, test_encounter, notebooks 04-06; test_control_gla, which shares it
-# too, balances heavy-2 and runs last there).
+# too, balances heavy-2 and runs last there), and test_design's trim gradients, divergence
+# matrices and optimiser before notebook 07, which compiles the same programs.
 _HEAVY = {
     "test_notebooks.py": "heavy-1", "test_linear_aircraft.py": "heavy-1",
-    "test_encounter.py": "heavy-1", "test_control_gla.py": "heavy-2",
+    "test_encounter.py": "heavy-1", "test_design.py": "heavy-1", "test_control_gla.py": "heavy-2",
     "test_linear_coupled.py": "heavy-2", "test_coupled_dynamics.py": "heavy-2",
     "test_coupled_aircraft.py": "heavy-2", "test_system.py": "heavy-2",
 }
@@ -40,8 +41,8 @@ def pytest_collection_modifyitems(config, items):
         item.add_marker(pytest.mark.xdist_group(_HEAVY.get(name, name)))
     # within a group the cache-sharing files first, the notebooks (which repeat them) last
     order = {"test_linear_aircraft.py": 0, "test_encounter.py": 1, "test_control_gla.py": 2,
-             "test_notebooks.py": 3}  # test_control_gla last in heavy-2, after heavy-1 cached
-    # the linearization it shares
+             "test_design.py": 2, "test_notebooks.py": 3}
+    # (test_control_gla last in heavy-2: heavy-1 has cached the linearization it shares)
     items.sort(key=lambda it: order.get(it.path.name, -1))
 
 

@@ -31,6 +31,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._jit import jit_entry
+
 __all__ = ["LinearGustModel", "linear_gust_model", "gust_model_from_linearization",
            "wing_monitors"]
 
@@ -200,8 +202,10 @@ def _zero_kin(model) -> dict:
 # ------------------------------------------------------------------------------------------------
 
 
+@jit_entry
 def gust_model_from_linearization(system, model, state, u_inf) -> LinearGustModel:
-    """A :class:`LinearGustModel` from a coupled linearization with gust inputs.
+    """A :class:`LinearGustModel` from a coupled linearization with gust inputs (one jitted
+    program; a Python float ``u_inf`` is traced).
 
     ``system``: :class:`~jaxsharp.linear.DescriptorStateSpace` of
     :func:`~jaxsharp.linear.linearize_coupled` (``gust=True``) about the coupled ``state`` of
@@ -285,4 +289,4 @@ def linear_gust_model(model, u_inf, *, m_wake: int, dt=None, trim_solution=None,
     return _from_lin(lin.system, model, lin.state, lin.u_inf)
 
 
-_from_lin = eqx.filter_jit(gust_model_from_linearization)
+_from_lin = gust_model_from_linearization
