@@ -13,7 +13,8 @@ Environment variables, read once when jaxsharp is imported:
 - JAX's own settings win: with ``JAX_COMPILATION_CACHE_DIR`` set (or a directory already given to
   ``jax.config`` before jaxsharp is imported) jaxsharp changes nothing, and a
   ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` / ``..._MIN_ENTRY_SIZE_BYTES`` in the environment
-  overrides the thresholds below.
+  overrides the thresholds below (``JAX_PERSISTENT_CACHE_ENABLE_XLA_CACHES`` likewise
+  overrides :data:`XLA_CACHES`).
 
 JAX does not persist programs that call back into Python (``jax.pure_callback``, which is how
 ``eqx.error_if`` raises, and ``jax.debug.print``): those are compiled again in every process.
@@ -41,6 +42,11 @@ import jax
 MIN_COMPILE_TIME_S = 0.0
 # Nor a size threshold (-1: none, and JAX does not replace it by a filesystem default).
 MIN_ENTRY_SIZE_BYTES = -1
+# JAX's default ("xla_gpu_per_fusion_autotune_cache_dir") puts a GPU autotuning directory
+# under the cache directory into every program's compile options, even on CPU, so the same
+# program got another key in every cache directory: a cache moved, copied or restored to
+# another path missed every entry. "none" keeps the keys independent of the path.
+XLA_CACHES = "none"
 
 _OFF = {"0", "false", "no", "off"}
 
@@ -77,5 +83,7 @@ def configure_compilation_cache(environ=os.environ) -> str | None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME_S)
     if "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES" not in environ:
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", MIN_ENTRY_SIZE_BYTES)
+    if "JAX_PERSISTENT_CACHE_ENABLE_XLA_CACHES" not in environ:
+        jax.config.update("jax_persistent_cache_enable_xla_caches", XLA_CACHES)
     jax.config.update("jax_compilation_cache_dir", path)
     return path

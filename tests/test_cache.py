@@ -73,3 +73,11 @@ def test_unusable_directory_warns_and_leaves_cache_off(tmp_path):
     res = _child(JAXSHARP_CACHE_DIR=str(blocker / "cache"))
     assert res["dir"] is None
     assert "cannot be created or written" in res["stderr"]
+
+
+def test_entry_keys_do_not_depend_on_the_cache_directory(tmp_path):
+    """The same program has the same key in any directory (jaxsharp._cache.XLA_CACHES), so a
+    cache copied or moved elsewhere is still found."""
+    a = _child(JAXSHARP_CACHE_DIR=str(tmp_path / "a"))["entries"]
+    b = _child(JAXSHARP_CACHE_DIR=str(tmp_path / "elsewhere" / "b"))["entries"]
+    assert a and a == b
