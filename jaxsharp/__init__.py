@@ -2,10 +2,10 @@
 
 Importing jaxsharp enables JAX's 64-bit mode (``jax_enable_x64``): every model and solver works
 in float64, and JAX's persistent compilation cache in a per-user directory (:mod:`jaxsharp._cache`:
-``JAXSHARP_CACHE_DIR`` moves it, ``JAXSHARP_COMPILATION_CACHE=0`` turns it off), and an XLA
-flag that halves compile times (:mod:`jaxsharp._xla`, ``JAXSHARP_XLA_FLAGS=0`` leaves
-``XLA_FLAGS`` alone). Frames, axes and
-units are documented once in :mod:`jaxsharp.conventions`.
+``JAXSHARP_CACHE_DIR`` moves it, ``JAXSHARP_COMPILATION_CACHE=0`` turns it off), and it adds
+an XLA flag that cuts compile times by a quarter to a third (:mod:`jaxsharp._xla`;
+``JAXSHARP_XLA_FLAGS=0`` leaves ``XLA_FLAGS`` alone). Frames, axes and units are documented once
+in :mod:`jaxsharp.conventions`.
 """
 
 import os as _os

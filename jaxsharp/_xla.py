@@ -3,10 +3,11 @@
 ``--xla_cpu_use_fusion_emitters=false``: XLA's CPU backend then emits its fused elementwise
 kernels with the classic elemental emitter instead of the newer MLIR fusion emitters. jaxsharp's
 programs are dominated by large fusions (the beam's Newton matrix is the third derivative of the
-element kinetic energy), and the MLIR pipeline spends most of their compile time on them:
-measured on the coarse ``hale`` (``benchmarks/compile.py --xla``), the beam's Newton matrix
-compiles in 16-17 s of CPU time instead of 27-31 s and a strongly coupled step in 36 s instead of
-52 s, with the same results to the last bit and the same run time.
+element kinetic energy), and the MLIR pipeline spends most of their compile time on them.
+Measured with the cache off (CPU time): the coarse ``hale``'s beam Newton matrix compiles in
+16-17 s instead of 27-31 s; the first calls of ``benchmarks/compile.py --quick``'s entry points
+take 25-35 % less (README, "Compile time"; ``--xla`` measures it). Results were bitwise equal
+where compared, and run times are within the noise (one entry 8 % slower, most faster).
 
 Environment, read once when jaxsharp is imported:
 
