@@ -2,7 +2,7 @@
 the tuning loss against one evaluation of the same loss, both in this run, its memory, and a
 whole tuning run.
 
-Run: ``.venv/bin/python benchmarks/control.py [--mesh small|stability] [--steps 2000]
+Run: ``.venv/bin/python benchmarks/control.py [--mesh small|stability|full] [--steps 2000]
 [--lengths 5] [--repeats 3] [--iterations 60]``.
 
 The linear gust model of the trimmed ``hale`` is built once (trim, linearization with gust
@@ -21,32 +21,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import time
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-MESHES = {
-    "small": dict(n_wing=8, n_tail=2, n_fin=1, n_fuselage=2, m_chordwise=1),
-    "stability": dict(n_wing=16, n_tail=4, n_fin=2, n_fuselage=5, m_chordwise=4),
-}
+# the gust benchmark's meshes and timer (benchmarks/ is on the path when run as a script)
+from gusts import MESHES, _timed  # noqa: E402
+
 S = ("root_bending_moment",)
 A = ("controls[aileron_sym]",)
-
-
-def _timed(fn, repeats):
-    import jax
-
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn())
-    first = time.perf_counter() - t0
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - t0)
-    steady = statistics.median(times)
-    return first - steady, steady
 
 
 def _temp_mb(jitted, *args):
