@@ -1,6 +1,13 @@
 """Linearization of any discrete step with jax, descriptor state spaces, stability and flutter.
 
-``linearize`` (implicit step ``R(x_next, x, u) = 0``) and ``linearize_step`` (explicit
+The coupled system: ``linearize_system(system, state)`` linearizes one step of a
+:class:`~jaxsharp.coupled.CoupledSystem` about a :class:`~jaxsharp.coupled.SystemState` (frozen
+wake substituted) and returns a :class:`SystemLinearization` (the operating point and its
+:class:`DescriptorStateSpace`); it is the one compiled program behind the recipes
+``linearize_clamped_wing`` (a wind-tunnel wing at a speed) and ``linearize_trimmed_aircraft``
+(trim, then linearize), and ``linearize_coupled`` is its traced core on explicit arguments.
+
+Any step: ``linearize`` (implicit step ``R(x_next, x, u) = 0``) and ``linearize_step`` (explicit
 ``x+ = f(x, u)``) give a :class:`DescriptorStateSpace` ``E x+ = A x + B u, y = C x + D u`` by
 ``jax.jacfwd``; ``tangent``/``tangent_step`` give the matrix-free :class:`TangentSystem` (the
 ``jax.linearize`` tangent map of the step). ``eigen`` computes discrete and continuous
@@ -52,5 +59,7 @@ from ._names import make_layout as make_layout
 from ._statespace import DescriptorStateSpace as DescriptorStateSpace
 from ._statespace import LinearResponse as LinearResponse
 from ._statespace import from_matrices as from_matrices
+from ._system import SystemLinearization as SystemLinearization
+from ._system import linearize_system as linearize_system
 from ._wing_flutter import WingFlutter as WingFlutter
 from ._wing_flutter import wing_flutter as wing_flutter

@@ -1,11 +1,13 @@
 """Linear model and stability of a trimmed free-flying aircraft (DESIGN.md §6-§7, seed Eq. 16).
 
 :func:`linearize_trimmed_aircraft` trims the aircraft in level flight
-(:func:`~jaxsharp.coupled.trim`), builds the trimmed coupled state
-(:func:`~jaxsharp.coupled.trimmed_initial_state`: attitude pitched by the trimmed AoA, flying
+(:func:`~jaxsharp.coupled.trim`), builds the trimmed state
+(:meth:`~jaxsharp.coupled.CoupledSystem.init_trimmed`, that of
+:func:`~jaxsharp.coupled.trimmed_initial_state`: attitude pitched by the trimmed AoA, flying
 forward in still air, the steady UVLM solution on a straight frozen wake) and linearizes one
-coupled step there (:func:`linearize_coupled`: structure, rigid-body velocities and rates, Euler
-angles, bound and wake circulations, controls). :func:`aircraft_stability` gives the eigenvalues
+coupled step there (:func:`~jaxsharp.linear.linearize_system`, whose states are those of
+:func:`linearize_coupled`: structure, rigid-body velocities and rates, Euler angles, bound and
+wake circulations, controls). :func:`aircraft_stability` gives the eigenvalues
 with flight-mode labels (phugoid, short period, Dutch roll, roll, spiral, aeroelastic) from the
 kinetic-energy content of each eigenvector (:func:`kinetic_energy_scales`).
 """
@@ -18,9 +20,10 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._coupled import _free_nodes, coupled_outputs, equilibrium_residual, linearize_coupled
+from ._coupled import _free_nodes
 from ._eigen import Eigen, FlightModeGroups, eigen, flight_mode_labels
 from ._statespace import DescriptorStateSpace
+from ._system import SystemLinearization, linearize_system
 
 __all__ = ["AircraftLinearization", "linearize_trimmed_aircraft", "aircraft_stability",
            "kinetic_energy_scales"]
@@ -88,25 +91,34 @@ def kinetic_energy_scales(model, system: DescriptorStateSpace, state) -> Float[A
     return jnp.where(m > 0.0, 1.0 / jnp.sqrt(jnp.where(m > 0.0, m, 1.0)), jnp.inf)
 
 
+_kinetic_energy_scales = eqx.filter_jit(kinetic_energy_scales)
+
+
+def _at_trim(system, trim_solution, u_inf, check_equilibrium: bool, gust: bool,
+             internal_loads: bool):
+    """``(linearization, equilibrium residual (2,) or NaN, mode scales)`` of ``system`` in the
+    trimmed level flight of ``trim_solution`` at ``u_inf`` (m/s): jitted pieces, shared with
+    :func:`~jaxsharp.linear.linearize_system` and the march's ``init_trimmed``."""
+    lin = linearize_system(system, system.init_trimmed(trim_solution, u_inf), gust=gust,
+                           internal_loads=internal_loads)
+    res = lin.equilibrium_residual() if check_equilibrium else jnp.full(2, jnp.nan)
+    return lin, res, _kinetic_energy_scales(system.model, lin.statespace, lin.state.coupled)
+
+
 @eqx.filter_jit
 def linearize_at_trim(model, trim_solution, u_inf, dt, settings, check_equilibrium, gust,
                       internal_loads):
     """The traced core of :func:`linearize_trimmed_aircraft` (jittable, no trim, no selection):
     ``(system, state, equilibrium residual (2,) or NaN, mode scales)`` of ``model`` at the
     ``trim_solution``, speed ``u_inf`` (m/s), step ``dt`` (s) and ``CoupledSettings``; the
-    static flags ``check_equilibrium``, ``gust`` and ``internal_loads`` as there."""
-    from ..coupled import trimmed_initial_state
+    static flags ``check_equilibrium``, ``gust`` and ``internal_loads`` as there. A recipe on
+    :func:`~jaxsharp.linear.linearize_system` (``CoupledSystem.from_settings`` and
+    ``init_trimmed``); ``state`` is the trimmed :class:`~jaxsharp.coupled.CoupledState`."""
+    from ..coupled import CoupledSystem
 
-    state = trimmed_initial_state(model, trim_solution, dt, settings, u_inf)
-    thrust = trim_solution.thrust * jnp.ones(model.n_thrust)
-    ss = linearize_coupled(model, state, dt, settings, jnp.zeros(3), thrust=thrust, gust=gust,
-                           outputs=coupled_outputs(model, state, internal_loads=internal_loads))
-    if check_equilibrium:
-        res = jnp.stack(equilibrium_residual(model, state, dt, settings, jnp.zeros(3),
-                                             thrust=thrust))
-    else:
-        res = jnp.full(2, jnp.nan)
-    return ss, state, res, kinetic_energy_scales(model, ss, state)
+    lin, res, scales = _at_trim(CoupledSystem.from_settings(model, dt, settings),
+                                trim_solution, u_inf, check_equilibrium, gust, internal_loads)
+    return lin.statespace, lin.state.coupled, res, scales
 
 
 def linearize_trimmed_aircraft(model, u_inf, *, m_wake: int, dt=None, trim_solution=None,
@@ -135,11 +147,14 @@ def linearize_trimmed_aircraft(model, u_inf, *, m_wake: int, dt=None, trim_solut
       ``internal_loads`` (static): add every element's internal loads to the outputs
       (:func:`~jaxsharp.linear.coupled_outputs`).
 
-    Frozen wake (:class:`~jaxsharp.uvlm.FrozenWake`). One compiled program per mesh, ``m_wake``
-    and coupling; ``u_inf``, ``dt``, ``numerical_damping`` and the model's arrays are traced.
+    A recipe on :func:`~jaxsharp.linear.linearize_system`: the
+    :class:`~jaxsharp.coupled.CoupledSystem` ``(model, dt, integrator=NewmarkBeta(
+    numerical_damping), wake=FrozenWake(), coupling=Strong(n_subiterations) or Weak(),
+    m_wake)`` linearized about ``system.init_trimmed(trim_solution, u_inf)``; the same
+    compiled programs as those calls. One compiled linearization per mesh, ``m_wake`` and
+    coupling; ``u_inf``, ``dt``, ``numerical_damping`` and the model's arrays are traced.
     """
-    from ..beam import Newmark
-    from ..coupled import CoupledSettings, trim
+    from ..coupled import CoupledSystem, NewmarkBeta, Strong, Weak, trim
     from ..uvlm import FrozenWake
 
     if not model.free_flying:
@@ -149,28 +164,35 @@ def linearize_trimmed_aircraft(model, u_inf, *, m_wake: int, dt=None, trim_solut
     dt = _panel_chord(model) / u_inf if dt is None else jnp.asarray(dt, jnp.float64)
     if trim_solution is None:
         trim_solution = trim(model, u_inf)
-    newmark = Newmark(numerical_damping, free_flying=True, reference_node=model.reference_node)
-    settings = CoupledSettings(newmark, wake=FrozenWake(), m_wake=int(m_wake),
-                               n_subiterations=n_subiterations)
+    system = CoupledSystem(model, dt, integrator=NewmarkBeta(numerical_damping),
+                           wake=FrozenWake(),
+                           coupling=Strong(int(n_subiterations)) if n_subiterations else Weak(),
+                           m_wake=int(m_wake))
     # one compiled program per mesh, wake and coupling: the gust inputs and the element loads
     # are always linearized (the gust columns add ~15 % to the run on the full aircraft, a
     # second program would add its whole compile) and dropped here when not asked for
-    ss, state, res, scales = linearize_at_trim(model, trim_solution, u_inf, dt, settings,
-                                                bool(check_equilibrium), True, True)
+    lin, res, scales = _at_trim(system, trim_solution, u_inf, bool(check_equilibrium), True,
+                                True)
+    ss = lin.statespace
     if not gust:
         ss = ss.select(inputs=np.array([i for i, n in enumerate(ss.inputs.names)
                                         if not n.startswith("gust.")], int))
     if not internal_loads:
         ss = ss.select(outputs=np.array([i for i, n in enumerate(ss.outputs.names)
                                          if not n.startswith("internal_loads_b")], int))
-    return AircraftLinearization(ss, trim_solution, state, u_inf, dt, res, scales)
+    return AircraftLinearization(ss, trim_solution, lin.state.coupled, u_inf, dt, res, scales)
 
 
-def aircraft_stability(lin: AircraftLinearization, *, n_modes: int | None = None,
-                       target: complex = 0.0, groups: FlightModeGroups | None = None,
+def aircraft_stability(lin: AircraftLinearization | SystemLinearization, *,
+                       n_modes: int | None = None, target: complex = 0.0,
+                       groups: FlightModeGroups | None = None,
                        resolved_rad_s: float | None = None) -> Eigen:
     """Eigenvalues of a trimmed aircraft's linear model (least stable first) with flight-mode
     labels from the kinetic-energy content of the eigenvectors.
+
+    ``lin``: an :class:`AircraftLinearization`, or the :class:`SystemLinearization` of a
+    free-flying system (:func:`~jaxsharp.linear.linearize_system`; its mode scales are
+    computed here, :func:`kinetic_energy_scales`).
 
     ``n_modes=None``: all finite eigenvalues (dense QZ after exact elimination of the constraint
     rows; two thousand states take about a minute); ``n_modes=k``: the k nearest ``target``
@@ -181,7 +203,14 @@ def aircraft_stability(lin: AircraftLinearization, *, n_modes: int | None = None
     ones are ``'unresolved'`` (structural modes the time step does not resolve, whose discrete
     eigenvalues are numerical).
     """
-    scales = np.asarray(lin.mode_scales)
+    if isinstance(lin, SystemLinearization):
+        if not lin.model.free_flying:
+            raise ValueError(f"aircraft_stability: model '{lin.model.name}' is clamped (flight "
+                             "modes need a free-flying model); use jaxsharp.linear.eigen.")
+        system = lin.statespace
+        scales = np.asarray(_kinetic_energy_scales(lin.model, system, lin.state.coupled))
+    else:
+        system, scales = lin.system, np.asarray(lin.mode_scales)
     dt = float(lin.dt)
     limit = 0.5 * np.pi / dt if resolved_rad_s is None else float(resolved_rad_s)
 
@@ -193,4 +222,4 @@ def aircraft_stability(lin: AircraftLinearization, *, n_modes: int | None = None
         labels[ok] = flight_mode_labels(sub, groups, scales=scales)
         return tuple(str(x) for x in labels)
 
-    return eigen(lin.system, n_modes=n_modes, target=target, labeler=labeler)
+    return eigen(system, n_modes=n_modes, target=target, labeler=labeler)

@@ -38,6 +38,11 @@ inputs): a tangent of the aerodynamic states leaves the lattice geometry unchang
 Biot-Savart geometry derivatives are only computed for the beam columns (a few hundred), not
 for the thousands of wake columns. The result is a :class:`DescriptorStateSpace` with ``E = I``
 identical to :func:`linearize_step` of the same map (tested).
+
+:func:`linearize_coupled` is the traced core on explicit arguments (model, state, ``dt``,
+settings, free stream); :func:`~jaxsharp.linear.linearize_system` its jitted entry on a
+:class:`~jaxsharp.coupled.CoupledSystem` and a :class:`~jaxsharp.coupled.SystemState`, which
+:func:`linearize_clamped_wing` and the trimmed-aircraft recipes call.
 """
 
 from __future__ import annotations
@@ -295,7 +300,10 @@ def linearize_coupled(model, state_eq: CoupledState, dt, settings, u_inf_a, *, t
 
     Jacobians by ``jax.jacfwd`` in column blocks (beam / aerodynamic states), so the Biot-Savart
     geometry derivatives are taken for the beam columns only. Jittable with ``dt`` and
-    ``u_inf_a`` traced (``eqx.filter_jit``): one program serves a whole speed sweep.
+    ``u_inf_a`` traced (``eqx.filter_jit``): one program serves a whole speed sweep. This is the
+    traced core of :func:`~jaxsharp.linear.linearize_system` (the jitted entry on a
+    :class:`~jaxsharp.coupled.CoupledSystem` and its state, frozen wake enforced there; here
+    ``settings.wake`` is used as given).
     """
     from ._linearize import _check_dt
 
@@ -373,20 +381,29 @@ def equilibrium_residual(model, state_eq: CoupledState, dt, settings, u_inf_a, *
 def linearize_clamped_wing(model, u_inf, settings, *, alpha=0.0, panel_chord=None,
                            q=None, gust: bool = False, internal_loads: bool = False
                            ) -> DescriptorStateSpace:
-    """The linear model of a clamped wing at speed ``u_inf`` (m/s): equilibrium
-    (:func:`coupled_equilibrium`, ``q`` to skip the static solve, e.g. the reference state at
-    zero incidence) and :func:`linearize_coupled` with ``dt = panel_chord / u_inf`` (default:
-    the root chord over the chordwise panels, ``U dt`` = one panel); ``gust``: add the gust
-    inputs (:func:`linearize_coupled`); ``internal_loads``: every element's internal loads
-    among the outputs (:func:`coupled_outputs`). Jittable in ``u_inf``."""
-    from ..coupled import freestream_a
+    """The linear model of a clamped wing at speed ``u_inf`` (m/s) and incidence ``alpha``
+    (rad), a recipe on :func:`~jaxsharp.linear.linearize_system`: the
+    :class:`~jaxsharp.coupled.CoupledSystem` of ``settings`` (``CoupledSystem.from_settings``)
+    with ``dt = panel_chord / u_inf`` (default: the root chord over the chordwise panels,
+    ``U dt`` = one panel) in the free stream ``freestream_a(u_inf, alpha)``, linearized about
+    ``system.init(q=q)`` (the equilibrium of :func:`coupled_equilibrium`: at rest at ``q``, the
+    static aeroelastic deformation by default, e.g. the reference state at zero incidence to
+    skip the static solve, with the steady UVLM solution on the straight wake). ``gust``: add
+    the gust inputs (:func:`linearize_coupled`); ``internal_loads``: every element's internal
+    loads among the outputs (:func:`coupled_outputs`). Returns the
+    :class:`DescriptorStateSpace` (``linearize_system(...).statespace``); jittable in
+    ``u_inf``, and called outside a jit it runs ``linearize_system``'s compiled program."""
+    from ..coupled import CoupledSystem, freestream_a, static_aeroelastic
+    from ._system import linearize_system
 
     if panel_chord is None:
         v = model.surfaces[0].offsets_a
         panel_chord = jnp.linalg.norm(v[-1, 0] - v[0, 0]) / (v.shape[0] - 1)
     u_inf = jnp.asarray(u_inf, jnp.float64)
     dt = panel_chord / u_inf
-    st = coupled_equilibrium(model, u_inf, alpha, dt, settings, q=q)
-    return linearize_coupled(model, st, dt, settings, freestream_a(u_inf, jnp.asarray(alpha)),
-                             gust=gust,
-                             outputs=coupled_outputs(model, st, internal_loads=internal_loads))
+    if q is None:
+        q = static_aeroelastic(model, u_inf, alpha, gravity=True).q
+    system = CoupledSystem.from_settings(
+        model, dt, settings, u_inf_a=freestream_a(u_inf, jnp.asarray(alpha, jnp.float64)))
+    return linearize_system(system, system.init(q=q), gust=gust,
+                            internal_loads=internal_loads).statespace
