@@ -147,24 +147,19 @@ def _settings(n_subiterations=1):
                            m_wake=M_WAKE, n_subiterations=n_subiterations)
 
 
-@pytest.mark.slow  # compiles the nonlinear coupled step (~5 min)
-@pytest.mark.xfail(reason="the march's strong-coupling sub-iterations do not converge from an "
-                   "impulsive velocity change on this frozen-wake model: 40 Aitken-relaxed "
-                   "passes leave a fixed-point residual of 3.5e-5 m (12 passes from a 10x larger "
-                   "kick: 1.2e-3 m), 10 quasi-Newton (IQN-ILS) passes 3.2e-3 m, so the step is "
-                   "not the converged one this residual describes (open). On the convected wake "
-                   "of test_coupled_aircraft the same kick converges (10 passes: Aitken 2.6e-13 "
-                   "m, IQN-ILS 4.4e-16 m).", strict=False)
+@pytest.mark.slow  # compiles the nonlinear coupled step (~2 min with the cached fixture)
 def test_residual_vanishes_on_the_nonlinear_step(flexible):
     # R(step(x), x, u) = 0 from a perturbed state (pitch rate, roll rate, heave): the residual
     # linearized is the nonlinear march's, Euler angles and free-flight rows included. The
-    # step's strong-coupling sub-iterations must be converged first (asserted): from a 10x
-    # larger kick (0.02 rad/s, 0.2 m/s) 12 relaxed passes left 1.2e-3 m, and every residual
-    # group was as large as without the step. Smooth inputs from trim do converge (8 passes:
-    # 6e-10 m through an elevator doublet). A candidate cause, not verified: the frozen wake's
-    # first row starts on the trailing edge, and a kicked structure moves its trailing-edge
-    # segments off that row inside the 1e-4 m vortex core, where the induced velocity changes
-    # like eps / rc^2 (module docstring), so the pass is far from smooth in the displacement.
+    # step's strong-coupling sub-iterations must be converged first (asserted; measured
+    # 7e-18 m after 40 Aitken passes). Before the frozen wake's first row followed the
+    # trailing edge they did not converge from this kick (3.5e-5 m after 40 Aitken passes,
+    # 3.2e-3 m after 10 IQN-ILS passes): the kicked trailing edge left the frozen row inside
+    # the vortex core, where the pass is far from smooth in the displacement.
+    # "Vanishes" is measured in the state: the Newton correction E^-1 R(x+, x, u) that would
+    # make x+ satisfy the residual. The residual itself is a force on the stiff fuselage, tail
+    # and fin rows, where round-off of the step (1e-15 m) times their stiffness leaves 1e-5 N
+    # (against 1.06 N without the step); the correction is 2e-15 m.
     from jaxsharp.coupled import coupled_step
 
     model, lin = flexible
@@ -174,20 +169,26 @@ def test_residual_vanishes_on_the_nonlinear_step(flexible):
                         st.beam.v_a + jnp.array([0.0, 0.01, 0.02])))
     s0 = eqx.tree_at(lambda s: s.beam, st, beam)
     thrust = lin.trim.thrust * jnp.ones(model.n_thrust)
-    march = _settings(40)
-    s1, out = eqx.filter_jit(coupled_step)(model, s0, st.controls, thrust, lin.dt, march,
-                                           u_inf_a=jnp.zeros(3))
+    s1, out = eqx.filter_jit(coupled_step)(model, s0, st.controls, thrust, lin.dt,
+                                           _settings(40), u_inf_a=jnp.zeros(3))
     assert int(out.newton_result) == 0
     print("fixed-point residual", float(out.coupling_change))
-    assert float(out.coupling_change) < 1e-9
+    assert float(out.coupling_change) < 1e-12
     res = coupled_residual(model, st, lin.dt, _settings(), jnp.zeros(3))
     u = {"controls": st.controls, "thrust": thrust}
     x0, x1 = coupled_state_vector(model, s0), coupled_state_vector(model, s1)
-    stepped = jax.tree_util.tree_leaves(res(x1, x0, u))
-    unstepped = jax.tree_util.tree_leaves(res(x0, x0, u))  # the scale: R without the step
-    for a, b in zip(stepped, unstepped, strict=True):
-        if a.size:
-            assert float(jnp.max(jnp.abs(a))) < 1e-6 * max(float(jnp.max(jnp.abs(b))), 1.0)
+    ss = lin.system
+    rl = jl.make_layout(x0, "r")
+    correction = ss.states.unravel(jnp.asarray(np.linalg.solve(
+        np.asarray(ss.E), -np.asarray(rl.ravel(eqx.filter_jit(res)(x1, x0, u))))))
+    for key in correction:
+        d = jax.tree_util.tree_leaves(correction[key])
+        step = jax.tree_util.tree_leaves(jax.tree_util.tree_map(lambda a, b: a - b, x1[key],
+                                                                x0[key]))
+        size = max((float(jnp.max(jnp.abs(a))) for a in step if a.size), default=0.0)
+        worst = max((float(jnp.max(jnp.abs(a))) for a in d if a.size), default=0.0)
+        print(key, "correction", worst, "step", size)
+        assert worst <= 1e-9 * size + 1e-15, key
 
 
 def _flight_modes(lin):

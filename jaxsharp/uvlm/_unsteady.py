@@ -162,7 +162,7 @@ def uvlm_step(lattice, lattice_velocity_a, flow, state: UVLMState, dt, rho, *,
                                     state.wake_velocity_prev_a, state.circulation,
                                     state.wake_circulation, strict=True):
         if isinstance(wake, FrozenWake):
-            new_wv.append(w)
+            new_wv.append(w.at[0].set(g.ring_vertices_a[-1]))  # first row: on the edge
         else:
             if isinstance(wake, FreeWake) and wake.order == 2:
                 incr = dt * (1.5 * u - 0.5 * up)

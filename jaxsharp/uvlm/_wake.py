@@ -43,16 +43,18 @@ class FreeWake(WakeConvection):
 
 
 class FrozenWake(WakeConvection):
-    """Wake vertex positions held fixed (frozen aerodynamic geometry for linearisation); only the
-    circulations convect row by row.
+    """Wake vertex positions held fixed (frozen aerodynamic geometry for linearisation) except
+    the first row, which stays on the trailing edge; the circulations convect row by row.
 
-    Meant for linearisation about a steady state. In a nonlinear march of a lifting surface
-    that deforms or moves, the trailing edge leaves the frozen first wake row: a bound vortex
-    and a wake vortex of finite strength a small distance apart, within the vortex core, make
-    the loads ill-conditioned (measured: a twist response off by 70 % on the Patil wing at
-    2 deg; NaN on the free-flying aircraft). The linear model itself does not see this (the
-    derivative of that interaction is zero where the two coincide), and matches the attached
-    wake. Use the prescribed or free wake for nonlinear marches."""
+    Meant for linearisation about a steady state: the wake's shape is not a state, but the
+    Kutta condition keeps the shed vortex on the (moving) trailing edge, as in SHARPy's linear
+    UVLM (whose wake derivatives act through the bound trailing-edge vertices only). A
+    detached first row, fixed while the trailing edge moves, would leave a bound and a wake
+    vortex of nearly equal strength a small distance apart, inside the vortex core: a
+    nonlinear step from a kicked structure then did not converge (its strong coupling left
+    3.5e-5 m after 40 passes on the small HALE; 7e-18 m attached). In a nonlinear march of a
+    lifting surface that deforms a lot the frozen shape is still only an approximation: use
+    the prescribed or free wake there."""
 
 
 def shift_rows(new_row0, rows):
