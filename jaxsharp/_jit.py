@@ -18,6 +18,19 @@ def _promote(x):
     return x
 
 
+def strong_floats(tree):
+    """``tree`` with Python floats and weakly typed float arrays made strong float64 arrays:
+    ``eqx.filter_jit`` keys its cache on both (a Python float is static, a weak type is part
+    of the signature), so a value written ``2e-4`` or ``jnp.asarray(2e-4)`` would otherwise
+    compile again where an array leaf ran before."""
+    def one(x):
+        if isinstance(x, float) or (eqx.is_inexact_array(x) and x.weak_type):
+            return jnp.asarray(x, jnp.float64)
+        return x
+
+    return jax.tree_util.tree_map(one, tree)
+
+
 def jit_entry(fn):
     jitted = eqx.filter_jit(fn)
 

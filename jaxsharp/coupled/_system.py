@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._jit import strong_floats
 from ..beam import DynamicState, Newmark
 from ..uvlm import PrescribedWake, UVLMState, WakeConvection
 from ._dynamics import (
@@ -52,19 +53,6 @@ def _f64(x):
 
 def _f64_or_none(x):
     return None if x is None else jnp.asarray(x, jnp.float64)
-
-
-def _strong(tree):
-    """``tree`` with Python floats and weakly typed float arrays made strong float64 arrays:
-    ``eqx.filter_jit`` keys its cache on both (a Python float is static, a weak type is part
-    of the signature), so a value written ``2e-4`` or ``jnp.asarray(2e-4)`` would otherwise
-    compile again where an array leaf ran before."""
-    def one(x):
-        if isinstance(x, float) or (eqx.is_inexact_array(x) and x.weak_type):
-            return jnp.asarray(x, jnp.float64)
-        return x
-
-    return jax.tree_util.tree_map(one, tree)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -308,13 +296,13 @@ class CoupledSystem(eqx.Module):
         """
         conditions = {"q": q, "q_dot": q_dot, "v_a": v_a, "w_a": w_a, "quat_ga": quat_ga,
                       "position_g": position_g, "controls": controls, "thrust": thrust}
-        return _init(*_strong((self, conditions, gust)), bool(steady_wake))
+        return _init(*strong_floats((self, conditions, gust)), bool(steady_wake))
 
     def init_trimmed(self, trim_solution, u_inf) -> SystemState:
         """Trimmed level flight at ``u_inf`` (m/s) from a :class:`~jaxsharp.coupled.TrimSolution`
         (:func:`~jaxsharp.coupled.trimmed_initial_state`); the state holds the trim thrust, so
         :func:`simulate` flies on with it."""
-        return _init_trimmed(*_strong((self, trim_solution, u_inf)))
+        return _init_trimmed(*strong_floats((self, trim_solution, u_inf)))
 
     def step(self, state: SystemState, inputs: Inputs | None = None, *, gust=None
              ) -> tuple[SystemState, CoupledOutputs]:
@@ -476,7 +464,7 @@ def simulate(system: CoupledSystem, state0: SystemState, n_steps: int, *,
                          n_steps, m.n_controls, "inputs.controls", "simulate"),
                 _history(state0.thrust if inputs.thrust is None else inputs.thrust,
                          n_steps, m.n_thrust, "inputs.thrust", "simulate"))
-    sol = _simulate(*_strong((system, state0, xs, controller, gust)), n_steps=n_steps,
+    sol = _simulate(*strong_floats((system, state0, xs, controller, gust)), n_steps=n_steps,
                     checkpoints=checkpoints)
     return _checked(sol) if throw else sol
 

@@ -30,8 +30,8 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._jit import strong_floats
 from ..coupled import CoupledSystem, NewmarkBeta, Strong, SystemState, Weak
-from ..coupled._system import _strong
 from ..uvlm import FrozenWake
 from ._coupled import coupled_outputs, equilibrium_residual, linearize_coupled
 from ._names import Layout
@@ -207,7 +207,7 @@ def linearize_system(system: CoupledSystem, state: SystemState, *, gust: bool = 
     _check(system, state, internal_loads, outputs)
     if not isinstance(system.wake, FrozenWake):
         system = _replace(system, wake=FrozenWake())
-    system, state = _strong((system, state))
+    system, state = strong_floats((system, state))
     ss = _statespace_jit(_canonical(system), state, bool(gust), bool(internal_loads), outputs)
     return SystemLinearization(system, state, ss)
 
