@@ -4,14 +4,19 @@ jaxsharp.linear._aircraft) and its stability; the ``stability`` and ``flutter`` 
 A small HALE (8 wing elements, 2 tail, 1 fin, 2 fuselage, one chordwise panel, 12 frozen wake
 rows; U dt = c) keeps the default run affordable: one compiled trim and one compiled
 linearization serve every test here (the rigid aircraft is ``stiffness_factor=1e3``, the same
-program), the CLI test included. The vortex core is 1e-2 m in the finite-difference test: with
-the frozen wake the trailing-edge ring segments start exactly on the wake's first row, and
-within the default 1e-4 m core the induced velocity of a vortex a distance eps away grows like
-eps / rc^2, which central differences with steps of 1e-6..1e-8 resolve but the exact derivative
-at eps = 0 (zero by the on-axis guard of the Biot-Savart kernel) does not see: measured
-discrepancies up to 13 % in single columns with rc = 1e-4, 1e-8 relative with rc = 1e-2.
+program), the CLI test included. The finite-difference test runs with the default 1e-4 m
+vortex core: the frozen wake's first row follows the trailing edge, so the trailing-edge ring
+segments and the wake's first row stay coincident under any perturbation. (With a detached
+first row they moved apart inside the core, where the induced velocity of a vortex a distance
+eps away grows like eps / rc^2: central differences saw it, the exact derivative at eps = 0,
+zero by the on-axis guard of the Biot-Savart kernel, did not, up to 13 % in single columns;
+the test then needed a 1e-2 m core.)
 
-Measured on this mesh (406 states, strong coupling, U = 30 m/s, UVLM loads before 5cbff0d):
+Measured on this mesh with the attached first wake row (406 states, strong coupling, U = 30
+m/s): flexible short period -2.028 +- 1.528i, phugoid -0.0046 +- 0.294i, Dutch roll
+-0.455 +- 1.407i (detached: -2.000 +- 1.474i, -0.0052 +- 0.300i, -0.453 +- 1.391i); 1e3-stiff
+short period -5.226 +- 1.679i and Dutch roll -0.528 +- 1.426i, unchanged to 1e-4.
+Earlier, on this mesh (UVLM loads before 5cbff0d):
 short period -5.26 +- 2.02i (1e3-stiff) and -2.03 +- 1.49i (flexible), rigid Dutch roll
 -0.52 +- 1.44i (seed: rigid -4.53 +- 1.67i and -0.41 +- 1.3i, flexible short period
 -2.18 +- 1.57i). On the reduced mesh of the stability study (16 wing panels, tail 4, fin 2,
@@ -94,11 +99,11 @@ def test_trimmed_state_is_an_equilibrium():
     assert beam < 1e-2 and aero < 1e-5
 
 
-def test_jacobians_against_finite_differences():
+def test_jacobians_against_finite_differences(flexible):
     # E = dR/dx+, A = -dR/dx, B = -dR/du against central differences of the residual along
-    # random directions per state group (scaled to the group's size); see the module docstring
-    # for the core radius
-    model, lin = _aircraft(1.0, core_radius=1e-2)
+    # random directions per state group (scaled to the group's size), with the default vortex
+    # core (module docstring)
+    model, lin = flexible
     ss = lin.system
     xs, us = ss.states, ss.inputs
     x0 = coupled_state_vector(model, lin.state)

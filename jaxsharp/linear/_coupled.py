@@ -3,8 +3,9 @@
 The nonlinear :func:`~jaxsharp.coupled.coupled_step` is an explicit map ``x+ = f(x, u)`` of the
 coupled state (the beam's Newmark step is implicit inside it, but its solution is a function of
 the state at ``t`` and is differentiated by the implicit function theorem). With the wake
-geometry frozen at the equilibrium (:class:`~jaxsharp.uvlm.FrozenWake`: wake vertices fixed,
-circulations convect row by row) the linear state is (Eq. 16 of the seed, clamped wing)::
+geometry frozen at the equilibrium (:class:`~jaxsharp.uvlm.FrozenWake`: wake vertices fixed
+but the first row, which stays on the moving trailing edge; circulations convect row by row)
+the linear state is (Eq. 16 of the seed, clamped wing)::
 
     x = [q, q_dot, q_ddot (free nodes, n_free x 6 each),
          gamma, gamma_dot (bound rings, M x N per surface), gamma_wake (M_wake x N per surface),
@@ -286,7 +287,8 @@ def linearize_coupled(model, state_eq: CoupledState, dt, settings, u_inf_a, *, t
       should be a fixed point of the step (:func:`equilibrium_residual`); the linearization is
       taken there anyway.
     - ``dt`` (s), ``settings`` (:class:`~jaxsharp.coupled.CoupledSettings`, normally with
-      ``wake=FrozenWake()``: the wake geometry is not a state and stays at ``state_eq``'s),
+      ``wake=FrozenWake()``: the wake geometry is not a state and stays at ``state_eq``'s, but
+      for its first row on the trailing edge),
       ``u_inf_a`` (3,) m/s free stream in A; ``thrust`` (p,) N operating thrust (default 0).
     - ``outputs(x, u)``: outputs on the state pytree (default :func:`coupled_outputs`:
       ``tip_deflection`` m, ``tip_twist`` rad, ``root_bending_moment`` N m, and the rigid-body
