@@ -17,7 +17,8 @@ static: mesh sizes, ``m_wake``, ``far_wake``, weak or strong coupling, ``gust``,
 ``internal_loads`` and ``outputs``.
 
 Frozen wake: the wake geometry (vertices and their velocities) is not a state of the linear
-model; it is held at ``state``'s. That is the step of :class:`~jaxsharp.uvlm.FrozenWake`, so a
+model; it is held at ``state``'s but for the first row, which stays on the moving trailing
+edge. That is the step of :class:`~jaxsharp.uvlm.FrozenWake`, so a
 system with another wake (the prescribed wake of a nonlinear march, the free wake) is
 linearized with ``FrozenWake()`` substituted, and the result's ``system`` is that substituted
 system. ``state`` itself serves either way: the initial states do not depend on the wake
