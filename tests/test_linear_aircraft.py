@@ -22,8 +22,10 @@ short period -5.26 +- 2.02i (1e3-stiff) and -2.03 +- 1.49i (flexible), rigid Dut
 -2.18 +- 1.57i). On the reduced mesh of the stability study (16 wing panels, tail 4, fin 2,
 fuselage 5, M = 4, 60 wake rows, 2000 states, UVLM loads of 5cbff0d): rigid phugoid
 -0.0128 +- 0.270i, short period -4.13 +- 2.29i, Dutch roll -0.501 +- 1.382i, spiral +0.031
-(unstable); flexible phugoid -0.0101 +- 0.289i, short period -2.00 +- 1.77i, Dutch roll
--0.416 +- 1.267i, spiral -0.051; unstable eigenvalues only near the Nyquist frequency.
+(unstable), unchanged by the attached first wake row; flexible, attached (detached): phugoid
+-0.0076 +- 0.288i (-0.0101 +- 0.289i), short period -1.78 +- 1.61i (-2.00 +- 1.77i), Dutch
+roll -0.432 +- 1.364i (-0.416 +- 1.267i), spiral -0.053 (-0.051); unstable eigenvalues only
+near the Nyquist frequency (`jaxsharp stability hale`).
 """
 
 import json
