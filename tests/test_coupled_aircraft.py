@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxsharp._jit import strong_floats
 from jaxsharp.beam import Newmark, momentum_g
 from jaxsharp.cases import HALE_SPEED, hale
 from jaxsharp.coupled import (
@@ -31,7 +32,6 @@ from jaxsharp.coupled import (
     trim,
     trimmed_initial_state,
 )
-from jaxsharp.coupled._system import _strong
 
 M_CHORD = 2
 DT = 1.0 / M_CHORD / HALE_SPEED  # U dt = one panel chord
@@ -58,7 +58,7 @@ def _march_jit(model, s0, controls, thrust, dt):
 def _march(*args):
     """The one compiled march of this file (N_10S steps; the time step, the model's floats, the
     initial state and the inputs are traced, made strong float64 so that every call matches)."""
-    return _march_jit(*_strong(args))
+    return _march_jit(*strong_floats(args))
 
 
 def _trimmed_march(model, sol, controls):
