@@ -61,3 +61,4 @@ from ._system import SystemState as SystemState
 from ._system import Weak as Weak
 from ._system import default_coupling as default_coupling
 from ._system import simulate as simulate
+from ._timestep import panel_dt as panel_dt

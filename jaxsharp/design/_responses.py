@@ -169,11 +169,6 @@ def _aircraft_settings(model, m_wake):
                            wake=FrozenWake(), m_wake=int(m_wake), n_subiterations=1)
 
 
-def _panel_dt(model, u_inf):
-    v = model.surfaces[0].offsets_a
-    return jnp.linalg.norm(v[-1, 0] - v[0, 0]) / (v.shape[0] - 1) / u_inf
-
-
 def aircraft_least_damped(model, design: SparDesign, spar: BoxSpar, u_inf, *, m_wake: int,
                           max_abs_imag: float | None = None, min_abs_s: float = 1e-3):
     """The least-damped continuous eigenvalue ``s`` (1/s) of the trimmed free aircraft with the
@@ -190,12 +185,12 @@ def aircraft_least_damped(model, design: SparDesign, spar: BoxSpar, u_inf, *, m_
     tests/test_design.py has not yet run to the end); once compiled, one derivative direction
     costs about one linearization.
     """
-    from ..coupled import trim
+    from ..coupled import panel_dt, trim
 
     u_inf = jnp.asarray(u_inf, jnp.float64)
     m = apply_design(model, design, spar)
     sol = trim(m, u_inf)
-    dt = _panel_dt(model, u_inf)
+    dt = panel_dt(model, u_inf)
     ss = _aircraft_system(model, wing_elements(model), design, spar, sol, u_inf, dt,
                           _aircraft_settings(model, m_wake))
     limit = float(0.5 * np.pi / float(jax.lax.stop_gradient(dt))) if max_abs_imag is None \

@@ -1,0 +1,27 @@
+"""The convective time step of a model: the air crosses one chordwise panel per step."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ._model import AeroelasticModel
+
+__all__ = ["panel_dt"]
+
+
+def panel_dt(model: AeroelasticModel, u_inf) -> Float[Array, ""]:
+    """Time step (s) in which air at ``u_inf`` (m/s) crosses one chordwise panel of the main
+    (first) surface, ``c / M / u_inf``: ``c`` its largest chord (m, the extent along x_a of the
+    reference offsets ``offsets_a`` (M+1, N+1, 3) at any spanwise station), ``M`` its chordwise
+    panels. ``U dt = c / M``: the wake rows are as long as the bound panels.
+
+    Pure jax: ``u_inf`` and the model's arrays may be traced (jit, vmap, grad); the panel count
+    is static.
+    """
+    if not model.surfaces:
+        raise ValueError(f"panel_dt: model '{model.name}' has no lifting surface (its first "
+                         "surface sets the chordwise panel length).")
+    offsets_a = model.surfaces[0].offsets_a
+    chord = jnp.max(jnp.ptp(offsets_a[..., 0], axis=0))
+    return chord / (offsets_a.shape[0] - 1) / jnp.asarray(u_inf, jnp.float64)
