@@ -277,6 +277,14 @@ def test_bad_inputs_are_clear_errors(wing):
         simulate(system, state0, 0)
     with pytest.raises(ValueError, match="checkpoints"):
         simulate(system, state0, N_STEPS, checkpoints=0)
+    # the state checks shared with linearize_system (coupled.check_system_state)
+    longer = CoupledSystem(system.model, system.dt, u_inf_a=system.u_inf_a,
+                           integrator=system.integrator, wake=system.wake,
+                           coupling=system.coupling, m_wake=2 * system.m_wake)
+    with pytest.raises(ValueError, match="simulate: state0's wake has"):
+        simulate(longer, state0, N_STEPS)
+    with pytest.raises(ValueError, match="state0 must be a jaxsharp.coupled.SystemState"):
+        simulate(system, state0.beam, N_STEPS)
 
 
 @pytest.mark.slow

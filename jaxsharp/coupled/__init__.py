@@ -59,6 +59,7 @@ from ._system import Strong as Strong
 from ._system import SystemSolution as SystemSolution
 from ._system import SystemState as SystemState
 from ._system import Weak as Weak
+from ._system import check_system_state as check_system_state
 from ._system import default_coupling as default_coupling
 from ._system import simulate as simulate
 from ._timestep import panel_dt as panel_dt

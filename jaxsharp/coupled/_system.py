@@ -44,7 +44,8 @@ from ._dynamics import (
 from ._model import AeroelasticModel
 
 __all__ = ["NewmarkBeta", "Weak", "Strong", "AbstractCoupling", "default_coupling",
-           "CoupledSystem", "SystemState", "Inputs", "SystemSolution", "simulate"]
+           "CoupledSystem", "SystemState", "Inputs", "SystemSolution", "simulate",
+           "check_system_state"]
 
 
 def _f64(x):
@@ -354,17 +355,41 @@ class SystemSolution(eqx.Module):
     controller_state: object = None
 
 
-def _check_simulate(system, state0, n_steps, checkpoints):
+def check_system_state(system: CoupledSystem, state: SystemState, *, where: str = "simulate",
+                       name: str = "state") -> None:
+    """Raise a ``ValueError`` naming ``where`` unless ``state`` belongs to ``system``.
+
+    Checks, before any tracing: the types (:class:`CoupledSystem`, :class:`SystemState`), the
+    controls ``(n_controls,)`` and thrust ``(n_thrust,)`` of the model, the nodal DOFs
+    ``(n_nodes, 6)``, the wake's row count ``system.m_wake`` and float64. ``name``: the
+    argument's name in the message (``state0`` for :func:`simulate`).
+    """
     if not isinstance(system, CoupledSystem):
-        raise ValueError(f"simulate: system must be a CoupledSystem, got {type(system).__name__}.")
-    if not isinstance(state0, SystemState):
-        raise ValueError("simulate: state0 must be a SystemState (CoupledSystem.init or "
-                         f"init_trimmed), got {type(state0).__name__}.")
+        raise ValueError(f"{where}: system must be a jaxsharp.coupled.CoupledSystem, got "
+                         f"{type(system).__name__}.")
+    if not isinstance(state, SystemState):
+        raise ValueError(f"{where}: {name} must be a jaxsharp.coupled.SystemState "
+                         f"(CoupledSystem.init or init_trimmed), got {type(state).__name__}.")
     m = system.model
-    if state0.controls.shape != (m.n_controls,) or state0.thrust.shape != (m.n_thrust,):
-        raise ValueError(f"simulate: state0 has controls {state0.controls.shape} and thrust "
-                         f"{state0.thrust.shape}; model '{m.name}' has ({m.n_controls},) "
+    if state.controls.shape != (m.n_controls,) or state.thrust.shape != (m.n_thrust,):
+        raise ValueError(f"{where}: {name} has controls {state.controls.shape} and thrust "
+                         f"{state.thrust.shape}; model '{m.name}' has ({m.n_controls},) "
                          f"controls and ({m.n_thrust},) propellers.")
+    if state.beam.q.shape != (m.beam.n_nodes, 6):
+        raise ValueError(f"{where}: {name}.beam.q has shape {state.beam.q.shape}; model "
+                         f"'{m.name}' has ({m.beam.n_nodes}, 6) nodal DOFs.")
+    rows = {int(w.shape[0]) for w in state.aero.wake_circulation}
+    if rows != {system.m_wake}:
+        raise ValueError(f"{where}: {name}'s wake has {sorted(rows)} rows, system.m_wake is "
+                         f"{system.m_wake}; build the state with this system (system.init or "
+                         "init_trimmed).")
+    if state.beam.q.dtype != jnp.float64:
+        raise ValueError(f"{where}: {name} is {state.beam.q.dtype}; jaxsharp needs float64 "
+                         "(jax_enable_x64, on when jaxsharp is imported).")
+
+
+def _check_simulate(system, state0, n_steps, checkpoints):
+    check_system_state(system, state0, where="simulate", name="state0")
     if not (isinstance(n_steps, int) and n_steps >= 1):
         raise ValueError(f"simulate: n_steps must be an int >= 1, got {n_steps!r}.")
     if checkpoints is not None and not (isinstance(checkpoints, int) and checkpoints >= 1):

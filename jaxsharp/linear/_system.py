@@ -32,7 +32,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._jit import strong_floats
-from ..coupled import CoupledSystem, NewmarkBeta, Strong, SystemState, Weak
+from ..coupled import CoupledSystem, NewmarkBeta, Strong, SystemState, Weak, check_system_state
 from ..uvlm import FrozenWake
 from ._coupled import coupled_outputs, equilibrium_residual, linearize_coupled
 from ._names import Layout
@@ -147,29 +147,7 @@ _equilibrium = eqx.filter_jit(_equilibrium_of)
 
 
 def _check(system, state, internal_loads, outputs):
-    if not isinstance(system, CoupledSystem):
-        raise ValueError("linearize_system: system must be a jaxsharp.coupled.CoupledSystem, got "
-                         f"{type(system).__name__}.")
-    if not isinstance(state, SystemState):
-        raise ValueError("linearize_system: state must be a jaxsharp.coupled.SystemState "
-                         "(CoupledSystem.init or init_trimmed), got "
-                         f"{type(state).__name__}.")
-    m = system.model
-    if state.controls.shape != (m.n_controls,) or state.thrust.shape != (m.n_thrust,):
-        raise ValueError(f"linearize_system: state has controls {state.controls.shape} and "
-                         f"thrust {state.thrust.shape}; model '{m.name}' has ({m.n_controls},) "
-                         f"controls and ({m.n_thrust},) propellers.")
-    if state.beam.q.shape != (m.beam.n_nodes, 6):
-        raise ValueError(f"linearize_system: state.beam.q has shape {state.beam.q.shape}; model "
-                         f"'{m.name}' has ({m.beam.n_nodes}, 6) nodal DOFs.")
-    rows = {int(w.shape[0]) for w in state.aero.wake_circulation}
-    if rows != {system.m_wake}:
-        raise ValueError(f"linearize_system: state's wake has {sorted(rows)} rows, "
-                         f"system.m_wake is {system.m_wake}; build the state with this "
-                         "system (system.init or init_trimmed).")
-    if state.beam.q.dtype != jnp.float64:
-        raise ValueError(f"linearize_system: the state is {state.beam.q.dtype}; jaxsharp needs "
-                         "float64 (jax_enable_x64, on when jaxsharp is imported).")
+    check_system_state(system, state, where="linearize_system")
     if outputs is not None and internal_loads:
         raise ValueError("linearize_system: give internal_loads=True or outputs, not both "
                          "(outputs replaces the default outputs, coupled_outputs).")
