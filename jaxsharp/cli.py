@@ -507,15 +507,9 @@ def simulate_result(name: str, *, u_inf: float = 25.0, alpha_deg: float = 1.0,
     runs in chunks of ``chunk`` steps of one compiled program (progress on stderr). A
     free-flying case goes to :func:`simulate_aircraft_result` (``n_elements`` = wing
     elements)."""
-    import equinox as eqx
     import jax.numpy as jnp
 
-    from .coupled import (
-        CoupledSettings,
-        coupled_initial_state,
-        coupled_simulate,
-        freestream_a,
-    )
+    from .coupled import CoupledSystem, Weak, freestream_a, panel_dt
     from .gust import OneMinusCosine
 
     model = _case(name)
@@ -528,12 +522,12 @@ def simulate_result(name: str, *, u_inf: float = 25.0, alpha_deg: float = 1.0,
             elevator_doublet_deg=elevator_doublet_deg, out=out, plot=plot, chunk=chunk,
             vtk=vtk)
     model = _case(name, n_elements=n_elements, m_chordwise=m_chordwise)
-    chord = float(np.max(np.ptp(np.asarray(model.surfaces[0].offsets_a)[..., 0], axis=0)))
-    dt = chord / m_chordwise / u_inf
+    dt = float(panel_dt(model, u_inf))
     n_steps = max(int(round(duration / dt)), 1)
     n_chunks = -(-n_steps // chunk)
-    settings = CoupledSettings(free_flying=False, m_wake=12 * m_chordwise)
-    u_inf_a = freestream_a(jnp.asarray(u_inf), jnp.deg2rad(alpha_deg))
+    system = CoupledSystem(model, dt, u_inf_a=freestream_a(jnp.asarray(u_inf),
+                                                           jnp.deg2rad(alpha_deg)),
+                           coupling=Weak(), m_wake=12 * m_chordwise)
     field = None
     if gust_amplitude:
         x_le = float(np.min(np.asarray(model.surfaces[0].offsets_a)[..., 0]))
@@ -544,12 +538,8 @@ def simulate_result(name: str, *, u_inf: float = 25.0, alpha_deg: float = 1.0,
         twist_rate * s_span / jnp.max(s_span))
     _log(f"simulate '{name}': U = {u_inf} m/s, alpha = {alpha_deg} deg, dt = {dt:.4g} s, "
          f"{n_chunks * chunk} steps (the first chunk compiles, ~1-3 min)")
-    state = coupled_initial_state(model, dt, settings, q_dot=q_dot, u_inf_a=u_inf_a,
-                                  field=field)
-    march = eqx.filter_jit(lambda m, s: coupled_simulate(m, s, dt, chunk, settings,
-                                                         u_inf_a=u_inf_a, field=field,
-                                                         throw=False))
-    hist = _march_in_chunks(march, model, state, n_chunks, chunk)
+    state = system.init(q_dot=q_dot, gust=field)
+    hist = _march_in_chunks(system, state, n_chunks, chunk, gust=field)
     result = {"case": name, "u_inf_m_s": u_inf, "alpha_deg": alpha_deg, "dt_s": dt,
               "n_steps": int(len(hist["time"])),
               "tip_deflection_m": {"final": float(hist["tip_deflection"][-1]),
@@ -604,13 +594,18 @@ def _write_vtk(result: dict, model, hist: dict, directory) -> None:
     result["vtk_file"] = str(write_series(directory, frames, times, name="march"))
 
 
-def _march_in_chunks(march, model, state, n_chunks, chunk, inputs=None):
-    """Run ``march(model, state[, inputs_k])`` ``n_chunks`` times (one compiled program),
-    with a progress bar on stderr; stop with a clear message when a step fails."""
+def _march_in_chunks(system, state, n_chunks, chunk, *, controls=None, gust=None):
+    """:func:`jaxsharp.coupled.simulate` of ``chunk`` steps ``n_chunks`` times, each from the
+    last one's final state (one compiled program), with a progress bar on stderr; the outputs
+    as numpy histories. ``controls`` (n_chunks chunk, c) rad: the open-loop control history
+    (None: held). Stops with a clear message when a step fails."""
+    from .coupled import Inputs, simulate
+
     outs, t0 = [], time.perf_counter()
     for k in range(n_chunks):
-        sol = (march(model, state) if inputs is None
-               else march(model, state, inputs[k * chunk:(k + 1) * chunk]))
+        inputs = None if controls is None else Inputs(controls=controls[k * chunk:
+                                                                  (k + 1) * chunk])
+        sol = simulate(system, state, chunk, inputs=inputs, gust=gust, throw=False)
         state = sol.final
         outs.append(jax_to_numpy(sol.outputs))
         failed = int(np.max(outs[-1]["newton_result"]))
@@ -635,17 +630,10 @@ def simulate_aircraft_result(name: str, *, u_inf: float | None = None, duration:
     elevator doublet (deg; + is trailing edge down, first half +) and/or a vertical 1-cos gust
     (amplitude m/s, length m) standing in the air ahead of the nose at t = 0. Histories
     (flight path, attitude, velocities, tip deflection, root moment) are in the outputs."""
-    import equinox as eqx
     import jax.numpy as jnp
 
     from .cases import HALE_SPEED
-    from .coupled import (
-        CoupledSettings,
-        coupled_simulate,
-        doublet,
-        trim,
-        trimmed_initial_state,
-    )
+    from .coupled import CoupledSystem, Strong, Weak, doublet, panel_dt, trim
     from .gust import OneMinusCosine
 
     u_inf = _speed(name, u_inf, HALE_SPEED)
@@ -656,8 +644,7 @@ def simulate_aircraft_result(name: str, *, u_inf: float | None = None, duration:
         model = _case(name, **sizes)
     except ValueError as err:
         raise SystemExit(f"jaxsharp: {err}") from None
-    chord = float(np.max(np.ptp(np.asarray(model.surfaces[0].offsets_a)[..., 0], axis=0)))
-    dt = chord / m_chordwise / u_inf
+    dt = float(panel_dt(model, u_inf))
     n_steps = max(int(round(duration / dt)), 1)
     n_chunks = -(-n_steps // chunk)
     _log(f"simulate '{name}': trim at U = {u_inf} m/s (compiles, ~1 min)")
@@ -665,8 +652,8 @@ def simulate_aircraft_result(name: str, *, u_inf: float | None = None, duration:
     if int(sol.result) != 0:
         raise SystemExit(f"jaxsharp: '{name}' does not trim at {u_inf} m/s (result "
                          f"{int(sol.result)}, residual {float(sol.residual_norm):.2e}).")
-    settings = CoupledSettings(free_flying=True, m_wake=10 * m_chordwise,
-                               n_subiterations=n_subiterations)
+    system = CoupledSystem(model, dt, coupling=Strong(n_subiterations) if n_subiterations
+                           else Weak(), m_wake=10 * m_chordwise)
     field = None
     if gust_amplitude:
         x_nose = float(np.min(np.asarray(model.surfaces[0].offsets_a)[..., 0]))
@@ -676,15 +663,11 @@ def simulate_aircraft_result(name: str, *, u_inf: float | None = None, duration:
     t_next = dt * np.arange(1, n_chunks * chunk + 1)
     controls = jnp.broadcast_to(sol.controls, (len(t_next), model.n_controls)).at[:, k].add(
         doublet(t_next, np.deg2rad(elevator_doublet_deg), doublet_start, doublet_duration))
-    thrust = sol.thrust * jnp.ones(model.n_thrust)
     _log(f"  alpha {np.rad2deg(float(sol.alpha)):.3f} deg, elevator "
          f"{np.rad2deg(float(sol.elevator)):.3f} deg; march dt = {dt:.4g} s, "
          f"{n_chunks * chunk} steps (the first chunk compiles, ~2-4 min)")
-    state = trimmed_initial_state(model, sol, dt, settings, u_inf)
-    march = eqx.filter_jit(lambda m, s, c: coupled_simulate(m, s, dt, chunk, settings,
-                                                            controls=c, thrust=thrust,
-                                                            field=field, throw=False))
-    hist = _march_in_chunks(march, model, state, n_chunks, chunk, controls)
+    state = system.init_trimmed(sol, u_inf)  # holds the trim thrust
+    hist = _march_in_chunks(system, state, n_chunks, chunk, controls=controls, gust=field)
     pitch = np.rad2deg(hist["euler"][:, 1])
     result = {"case": name, "u_inf_m_s": u_inf, "dt_s": dt, "n_steps": int(len(hist["time"])),
               "alpha_deg": float(np.rad2deg(sol.alpha)),
@@ -780,8 +763,8 @@ def stability_result(name: str, rigid: bool = False, *, u_inf: float | None = No
     with ``|s| <= max_rad_s`` (1/s), least stable first."""
     import jax.numpy as jnp
 
-    from .coupled import trim
-    from .linear import aircraft_stability, linearize_trimmed_aircraft
+    from .coupled import panel_dt, trim
+    from .linear import aircraft_stability
 
     model = _case(name)
     if not model.free_flying:
@@ -795,7 +778,6 @@ def stability_result(name: str, rigid: bool = False, *, u_inf: float | None = No
     except (TypeError, ValueError) as err:
         raise SystemExit(f"jaxsharp: cannot build '{name}' with this mesh: {err}") from None
     speed = _speed(name, u_inf, 30.0)
-    chord = float(np.max(np.ptp(np.asarray(model.surfaces[0].offsets_a)[..., 0], axis=0)))
     m_wake = max(int(round(wake_chords * m_chordwise)), 2)
     _log(f"stability of '{name}'{' (rigid)' if rigid else ''} at {speed} m/s: trim, then "
          f"linearize (frozen wake of {m_wake} rows; the first call compiles, ~1-4 min)")
@@ -806,11 +788,9 @@ def stability_result(name: str, rigid: bool = False, *, u_inf: float | None = No
                          f"{int(sol.result)}, residual max-norm {float(sol.residual_norm):.3e}).")
     _log(f"trim: alpha {np.rad2deg(float(sol.alpha)):.3f} deg, {time.perf_counter() - t0:.1f} s")
     t0 = time.perf_counter()
-    lin = linearize_trimmed_aircraft(model, speed, m_wake=m_wake, trim_solution=sol,
-                                     dt=chord / m_chordwise / speed,
-                                     check_equilibrium=check_equilibrium)
-    n_states = int(lin.system.n_states)
-    res = [float(r) for r in np.asarray(lin.equilibrium_residual)] if check_equilibrium \
+    lin = _linearize_at_trim(model, sol, speed, m_wake, panel_dt(model, speed))
+    n_states = int(lin.n_states)
+    res = [float(r) for r in np.asarray(lin.equilibrium_residual())] if check_equilibrium \
         else None
     _log(f"linearization: {n_states} states, {time.perf_counter() - t0:.1f} s"
          + (f"; equilibrium residual {res[0]:.2e} (structure, rigid body), {res[1]:.2e} m^2/s "
@@ -942,25 +922,40 @@ _GUST_SENSORS = ("root_bending_moment", "root_bending_moment_port", "tip_deflect
                  "pitch_rate", "vertical_velocity_g", "load_factor", "altitude", "pitch")
 
 
+def _linearize_at_trim(model, sol, speed, m_wake, dt):
+    """The :class:`jaxsharp.linear.SystemLinearization` of the trimmed aircraft (trim solution
+    ``sol`` at ``speed`` m/s): the strongly coupled step, frozen wake of ``m_wake`` rows, time
+    step ``dt`` s. The gust inputs and the element loads are always linearized, as
+    :func:`jaxsharp.linear.linearize_trimmed_aircraft` and
+    :func:`jaxsharp.encounter.linear_gust_model` do: one compiled program for the stability
+    and gust commands and those recipes (and the persistent compilation cache)."""
+    from .coupled import CoupledSystem, Strong
+    from .linear import linearize_system
+    from .uvlm import FrozenWake
+
+    system = CoupledSystem(model, dt, wake=FrozenWake(), coupling=Strong(1), m_wake=m_wake)
+    return linearize_system(system, system.init_trimmed(sol, speed), gust=True,
+                            internal_loads=True)
+
+
 def _gust_case(name, mesh, speed, wake_chords):
     """(model, trim solution, m_wake, dt) of a free-flying case for the gust commands."""
     import jax.numpy as jnp
 
-    from .coupled import trim
+    from .coupled import panel_dt, trim
 
     try:
         model = _case(name, **mesh)
     except (TypeError, ValueError) as err:
         raise SystemExit(f"jaxsharp: cannot build '{name}' with this mesh: {err}") from None
-    m = mesh["m_chordwise"]
-    chord = float(np.max(np.ptp(np.asarray(model.surfaces[0].offsets_a)[..., 0], axis=0)))
     t0 = time.perf_counter()
     sol = trim(model, jnp.asarray(speed), throw=False)
     if not bool(sol.converged):
         raise SystemExit(f"jaxsharp: trim of '{name}' at {speed} m/s did not converge (result "
                          f"{int(sol.result)}, residual max-norm {float(sol.residual_norm):.3e}).")
     _log(f"trim: alpha {np.rad2deg(float(sol.alpha)):.3f} deg, {time.perf_counter() - t0:.1f} s")
-    return model, sol, max(int(round(wake_chords * m)), 2), chord / m / speed
+    m_wake = max(int(round(wake_chords * mesh["m_chordwise"])), 2)
+    return model, sol, m_wake, float(panel_dt(model, speed))
 
 
 def _sweep_setup(name, lengths, intensity, u_inf, duration, mesh, wake_chords, message):
@@ -979,10 +974,12 @@ def _sweep_setup(name, lengths, intensity, u_inf, duration, mesh, wake_chords, m
 
 
 def _gust_model(model, sol, speed, m_wake, dt):
-    from .encounter import linear_gust_model
+    """The :class:`jaxsharp.encounter.LinearGustModel` of the trimmed aircraft."""
+    from .encounter import gust_model_from_linearization
 
     t0 = time.perf_counter()
-    g = linear_gust_model(model, speed, m_wake=m_wake, dt=dt, trim_solution=sol)
+    lin = _linearize_at_trim(model, sol, speed, m_wake, dt)
+    g = gust_model_from_linearization(lin.statespace, model, lin.state.coupled, speed)
     _log(f"linear gust model: {g.n_states} states, {len(g.inputs)} control inputs, "
          f"{g.b_gust.shape[1] // 3} gust points, {time.perf_counter() - t0:.1f} s")
     return g
@@ -1217,15 +1214,12 @@ def _placement(model, sol, speed, dt, m_wake):
 
     import jax.numpy as jnp
 
-    from .beam import Newmark
-    from .coupled import CoupledSettings, trimmed_initial_state
+    from .coupled import CoupledSystem
     from .linear import collocation_points_g
     from .rotation import quat_to_dcm
-    from .uvlm import FrozenWake
 
-    settings = CoupledSettings(Newmark(free_flying=True, reference_node=model.reference_node),
-                               wake=FrozenWake(), m_wake=m_wake)
-    state = trimmed_initial_state(model, sol, dt, settings, speed)
+    # the system of jaxsharp.encounter.nonlinear_encounter (its init_trimmed program)
+    state = CoupledSystem(model, dt, m_wake=m_wake).init_trimmed(sol, speed).coupled
     pts = collocation_points_g(model, state)
     points = jnp.concatenate([pts[k].reshape(-1, 3) for k in sorted(pts)])
     v_g = quat_to_dcm(state.beam.quat_ga) @ state.beam.v_a  # the trimmed flight velocity in G
