@@ -96,5 +96,7 @@ def test_simulate_aircraft_elevator_doublet(tmp_path, capsys):
     res = json.loads(capsys.readouterr().out)
     assert res["pitch_deg"]["min"] < res["pitch_deg"]["trim"] - 0.1
     hist = np.load(out)
-    before = hist["time"] < 0.5
+    # the steps before the doublet's: the input at t_30 = 30 dt = 0.5 s is on, while the march's
+    # time there, summed step by step, is 0.49999999999999994 s
+    before = hist["time"] < 0.5 - 0.5 * res["dt_s"]
     assert np.abs(np.rad2deg(hist["euler"][before, 1]) - res["pitch_deg"]["trim"]).max() < 1e-6
