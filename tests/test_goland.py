@@ -114,13 +114,27 @@ def test_goland_flutter_branch_content(flutter):
     assert flutter.flutter_branch in ("flap 1 / torsion 1", "torsion 1 / flap 1")
 
 
+def _spurious_crossings(result):
+    """The flutter-kind crossings of the tracked sweep below the reported flutter point, the
+    flutter crossing itself (its frequency, interpolated between the sweep speeds) not counted."""
+    from jaxsharp.linear._flutter import crossings
+
+    cands = crossings(result.speeds_m_s, result.eigenvalues, re_tol=1e-6, im_tol=1e-6)
+    return [c for c in cands if c[1] == "flutter" and c[0] < result.flutter_speed_m_s
+            and abs(c[4] - result.flutter_frequency_rad_s) > 0.05 * result.flutter_frequency_rad_s]
+
+
 def test_goland_unresolved_crossings_left_out(flutter):
     """The old kind of answer (a crossing at 120 m/s of a mode near the Nyquist frequency,
-    748 rad/s here, reported as flutter) is left out, with its reason: its damping moves by
-    3e-8 of |s| across the crossing (neutral); without that screen the time-step check rejects
-    it too (its mode shape has no counterpart at dt / 2: tested in test_wing_flutter_checks)."""
-    assert flutter.left_out, "expected the near-Nyquist crossing to be listed"
-    for lo in flutter.left_out:
+    748 rad/s here, reported as flutter) is left out, with its reason. Such a mode is neutral:
+    its damping moves by ~3e-8 of |s| across the sweep, so whether its round-off-sized real part
+    changes sign in a given run is itself round-off (a dry run found none, CI one): every crossing
+    below the flutter point is listed, however many the run has, and the time-step screen that
+    rejects such modes is checked on the mode itself in test_wing_flutter_checks."""
+    spurious = _spurious_crossings(flutter)
+    assert len(flutter.left_out) == len(spurious)
+    for lo, c in zip(flutter.left_out, spurious, strict=True):
+        assert lo["speed_m_s"] == pytest.approx(c[0], rel=1e-12)
         assert lo["speed_m_s"] < flutter.flutter_speed_m_s
         assert lo["frequency_rad_s"] > 5.0 * flutter.flutter_frequency_rad_s
         assert lo["reason"].startswith(("neutral", "not resolved by the time step"))
@@ -128,17 +142,33 @@ def test_goland_unresolved_crossings_left_out(flutter):
 
 def test_wing_flutter_checks(flutter):
     """Without the neutral screen every near-Nyquist crossing reaches the time-step check and
-    fails it (no eigenvalue with the same mode shape at dt / 2), while the flutter crossing
-    passes it: the same flutter point. Reuses the compiled linearization of the fixture."""
+    fails it, while the flutter crossing passes it: the same flutter point. The check itself,
+    on the near-Nyquist neutral branch at 120 m/s (the largest frequency among the branches
+    with |Re s| < 1e-3 |s|): no eigenvalue with its mode shape at dt / 2, or a frequency that
+    moves by more than the tolerance. Reuses the compiled linearization of the fixture."""
     from jaxsharp.linear import wing_flutter
+    from jaxsharp.linear._wing_flutter import _Linearizer, _same_mode
 
-    again = wing_flutter(goland_wing(**MESH), np.asarray(flutter.speeds_m_s),
-                         wake_chords=WAKE_CHORDS, neutral_tol=0.0)
+    model = goland_wing(**MESH)
+    again = wing_flutter(model, np.asarray(flutter.speeds_m_s), wake_chords=WAKE_CHORDS,
+                         neutral_tol=0.0)
     assert again.flutter_speed_m_s == pytest.approx(flutter.flutter_speed_m_s, rel=1e-9)
-    assert again.left_out
+    assert len(again.left_out) == len(_spurious_crossings(again))
     for lo in again.left_out:
-        assert lo["reason"].startswith("not resolved by the time step: no eigenvalue with its "
-                                       "mode shape")
+        assert lo["reason"].startswith("not resolved by the time step")
+
+    i = int(np.argmin(np.abs(flutter.speeds_m_s - 120.0)))
+    s_all = flutter.eigenvalues[i]
+    neutral = s_all[np.isfinite(s_all) & (np.abs(s_all.real) < 1e-3 * np.abs(s_all))
+                    & (s_all.imag > 0)]
+    s_hi = complex(neutral[np.argmax(neutral.imag)])
+    assert s_hi.imag > 5.0 * flutter.flutter_frequency_rad_s
+    v = model.surfaces[0].offsets_a
+    panel = float(np.linalg.norm(np.asarray(v[-1, 0] - v[0, 0]))) / (v.shape[0] - 1)
+    base = _Linearizer(model, flutter.m_wake, panel)
+    fine = base.refined(panel * flutter.check_dt_factor)
+    _, change = _same_mode(base, fine, float(flutter.speeds_m_s[i]), s_hi)
+    assert change > flutter.resolution_tol
 
 
 def test_goland_divergence():

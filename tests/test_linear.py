@@ -97,6 +97,13 @@ def test_matrices_against_finite_differences(osc):
     np.testing.assert_allclose(-ss.B[:, 0], fd_b, rtol=1e-7, atol=1e-8)
 
 
+def _sorted(z):
+    """Eigenvalues in a round-off-proof order: by imaginary part (``np.sort_complex`` orders
+    a conjugate pair by its real parts, which differ in the last bit from run to run)."""
+    z = np.asarray(z)
+    return z[np.lexsort((z.real, z.imag))]
+
+
 @pytest.mark.parametrize("c", [0.0, C])
 def test_oscillator_discrete_eigenvalues(c):
     # Exact: the continuous eigenvalues of m s^2 + c s + k through the Cayley map (Newmark
@@ -104,11 +111,11 @@ def test_oscillator_discrete_eigenvalues(c):
     ss = jl.linearize(lambda a, b, u: oscillator_residual(a, b, u, c=c), None, ZERO_STATE,
                       ZERO_INPUT, dt=jnp.asarray(DT))
     lam = np.roots([M, c, K])
-    z_ref = np.sort_complex(cayley(lam, DT))
+    z_ref = _sorted(cayley(lam, DT))
     for reduce in (True, False):  # exact elimination of the algebraic state, or |z| filter
         eg = jl.eigen(ss, reduce=reduce)
         assert eg.z.shape == (2,), eg.z
-        np.testing.assert_allclose(np.sort_complex(np.asarray(eg.z)), z_ref, rtol=1e-11)
+        np.testing.assert_allclose(_sorted(eg.z), z_ref, rtol=1e-11)
     if c == 0.0:
         omega = np.sqrt(K / M)
         np.testing.assert_allclose(np.abs(eg.s.imag), 2 / DT * np.arctan(omega * DT / 2),
@@ -116,7 +123,7 @@ def test_oscillator_discrete_eigenvalues(c):
         np.testing.assert_allclose(eg.s.real, 0.0, atol=1e-10)
     # the jittable jax version (E invertible) has the algebraic z = 0 in addition
     z_jax = np.asarray(jax.jit(jl.discrete_eigenvalues)(ss.A, ss.E))
-    z_jax = np.sort_complex(z_jax[np.abs(z_jax) > 1e-10])
+    z_jax = _sorted(z_jax[np.abs(z_jax) > 1e-10])
     np.testing.assert_allclose(z_jax, z_ref, rtol=1e-11)
 
 
