@@ -46,9 +46,16 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda it: order.get(it.path.name, -1))
 
 
+# files whose compiled programs the next file of their group uses (the small hale's trim,
+# linearization and gust march, the design programs): kept in memory for it, so it neither
+# traces them again nor reads them back from the persistent cache; test_notebooks, which runs
+# after all three in heavy-1, releases them
+_KEEP_FOR_NEXT = {"test_linear_aircraft.py", "test_encounter.py", "test_design.py"}
+
+
 @pytest.fixture(autouse=True, scope="module")
-def _release_compiled_programs():
-    """Drop this file's compiled XLA programs and traces when it ends.
+def _release_compiled_programs(request):
+    """Drop this file's compiled XLA programs and traces when it ends (but in _KEEP_FOR_NEXT).
 
     A worker otherwise keeps every executable of every file it ran (GBs by the end of the run),
     on top of the next file's compiles. ``malloc_trim`` hands the freed heap back to the system:
@@ -56,6 +63,8 @@ def _release_compiled_programs():
     resident memory from 2.77 to 2.65 GB, the trim to 0.53 GB.
     """
     yield
+    if request.path.name in _KEEP_FOR_NEXT:
+        return
     jax.clear_caches()
     gc.collect()
     if _LIBC is not None:

@@ -1,64 +1,47 @@
 """Every notebook in notebooks/ executes top to bottom (public API only, small settings).
 
-Notebooks 04-07 build the same small ``hale`` (8 wing elements, one chordwise panel) and trim
-it; 04-06 linearize it (12 frozen wake rows) and 05-06 march it through a gust. They run one
-after another in one kernel, each in a namespace cleared first (``%reset -f``), so that the
-jitted programs they share are traced once: JAX's persistent compilation cache keeps the XLA
-compilation, not the tracing, and in a fresh kernel the linearization alone is traced and
-lowered in about a minute before the cache is even looked up (measured on the busy 2-core
-machine with every program in the cache: notebook 05 took 206 s in a kernel of its own, 79 s
-after 04 in the shared one). The others run in a kernel each.
+The notebooks are plain Python (no magics, no shell escapes, no display calls), so their code
+cells run here, in order, in the pytest worker itself: each notebook in a namespace of its own,
+in a working directory of its own (its tmp_path), with matplotlib's non-interactive backend and
+every figure closed after it. A kernel would add only isolation, and at a price: JAX's persistent
+compilation cache keeps a program's XLA compilation, not its tracing, and a fresh kernel traces
+again what the test files before it already traced (the small ``hale``'s trim, linearization and
+gust march: notebook 05 took 206 s in a kernel of its own, 79 s after 04 in a shared one). In
+the worker, notebooks 04-07 find those programs still in memory: they run after
+test_linear_aircraft, test_encounter and test_design in the same xdist group, whose compiled
+programs conftest keeps for them (``_KEEP_FOR_NEXT``).
 """
 
 import pathlib
 
-import jupyter_client
-import nbclient
 import nbformat
 import pytest
 
 NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
-SHARED_KERNEL = {"04_stability.ipynb", "05_gusts.ipynb", "06_control.ipynb", "07_design.ipynb"}
-
-# a notebook in the shared kernel starts with its user namespace empty, no figure open and its
-# own working directory (its files in its tmp_path); nothing is imported here (numpy would fix
-# OpenBLAS's thread count before the notebook's first cell sets it)
-_RESET = """\
-%reset -f
-import os as _os, sys as _sys
-if "matplotlib.pyplot" in _sys.modules:
-    _sys.modules["matplotlib.pyplot"].close("all")
-_os.chdir({path!r})
-del _os, _sys
-"""
 
 
-@pytest.fixture(scope="module")
-def shared_kernel():
-    km = jupyter_client.KernelManager(kernel_name="python3")
-    km.start_kernel(extra_arguments=["--HistoryManager.hist_file=:memory:"])
-    yield km
-    km.shutdown_kernel(now=True)
+def _code_cells(nb):
+    cells = [c for c in nb.cells if c.cell_type == "code"]
+    for c in cells:  # the in-process run assumes plain Python: say so if a notebook changes
+        lines = [ln.lstrip() for ln in c.source.splitlines()]
+        assert not any(ln.startswith(("%", "!")) for ln in lines), (
+            "a notebook cell uses an IPython magic or shell escape; run it in a kernel "
+            f"instead:\n{c.source}")
+    return cells
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_executes(path, tmp_path, request):
+def test_notebook_executes(path, tmp_path, monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     nb = nbformat.read(path, as_version=4)
-    km = None
-    if path.name in SHARED_KERNEL:
-        km = request.getfixturevalue("shared_kernel")
-        if not km.is_alive():  # a notebook before this one killed it
-            km.restart_kernel(now=True)
-        nb.cells.insert(0, nbformat.v4.new_code_cell(_RESET.format(path=str(tmp_path))))
-    # per-cell limit: the aircraft notebooks compile a trim, a linearization and a coupled
-    # march in one cell each (2-5 min apiece on a busy 2-core machine)
-    client = nbclient.NotebookClient(nb, km=km, timeout=1500, kernel_name="python3",
-                                     resources={"metadata": {"path": str(tmp_path)}})
+    monkeypatch.chdir(tmp_path)
+    namespace = {"__name__": "__main__"}
     try:
-        client.execute()
+        for k, cell in enumerate(_code_cells(nb)):
+            exec(compile(cell.source, f"{path.name}, code cell {k + 1}", "exec"), namespace)
     finally:
-        if km is not None and client.kc is not None:
-            client.kc.stop_channels()
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
-              if o.get("output_type") == "error"]
-    assert not errors
+        plt.close("all")
