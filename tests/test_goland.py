@@ -146,6 +146,7 @@ def test_wing_flutter_checks(flutter):
     on the near-Nyquist neutral branch at 120 m/s (the largest frequency among the branches
     with |Re s| < 1e-3 |s|): no eigenvalue with its mode shape at dt / 2, or a frequency that
     moves by more than the tolerance. Reuses the compiled linearization of the fixture."""
+    from jaxsharp.coupled import panel_length
     from jaxsharp.linear import wing_flutter
     from jaxsharp.linear._wing_flutter import _Linearizer, _same_mode
 
@@ -163,8 +164,7 @@ def test_wing_flutter_checks(flutter):
                     & (s_all.imag > 0)]
     s_hi = complex(neutral[np.argmax(neutral.imag)])
     assert s_hi.imag > 5.0 * flutter.flutter_frequency_rad_s
-    v = model.surfaces[0].offsets_a
-    panel = float(np.linalg.norm(np.asarray(v[-1, 0] - v[0, 0]))) / (v.shape[0] - 1)
+    panel = float(panel_length(model))
     base = _Linearizer(model, flutter.m_wake, panel)
     fine = base.refined(panel * flutter.check_dt_factor)
     _, change = _same_mode(base, fine, float(flutter.speeds_m_s[i]), s_hi)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jaxsharp.cases import goland_wing, hale, patil_wing
-from jaxsharp.coupled import panel_dt
+from jaxsharp.coupled import panel_dt, panel_length
 
 SMALL_HALE = dict(n_wing=8, n_tail=2, n_fin=1, n_fuselage=2, m_chordwise=1)
 
@@ -28,6 +28,7 @@ def test_panel_dt_is_chord_over_panels_over_speed(build, chord_m, m):
     # the first spanwise station, |TE - LE|: the same on these straight, untwisted surfaces
     v = np.asarray(model.surfaces[0].offsets_a)
     assert float(dt) == np.linalg.norm(v[-1, 0] - v[0, 0]) / (v.shape[0] - 1) / u
+    np.testing.assert_allclose(float(panel_length(model)), chord_m / m, rtol=1e-15)
 
 
 def test_panel_dt_traced():
@@ -47,3 +48,5 @@ def test_panel_dt_needs_a_surface():
     bare = eqx.tree_at(lambda m: m.surfaces, model, ())
     with pytest.raises(ValueError, match="no lifting surface"):
         panel_dt(bare, 30.0)
+    with pytest.raises(ValueError, match="panel_length: model"):
+        panel_length(bare)

@@ -63,3 +63,4 @@ from ._system import check_system_state as check_system_state
 from ._system import default_coupling as default_coupling
 from ._system import simulate as simulate
 from ._timestep import panel_dt as panel_dt
+from ._timestep import panel_length as panel_length

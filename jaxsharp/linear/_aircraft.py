@@ -56,11 +56,6 @@ class AircraftLinearization(eqx.Module):
     mode_scales: Float[Array, " n"]
 
 
-def _panel_chord(model):
-    v = model.surfaces[0].offsets_a
-    return jnp.linalg.norm(v[-1, 0] - v[0, 0]) / (v.shape[0] - 1)
-
-
 def kinetic_energy_scales(model, system: DescriptorStateSpace, state) -> Float[Array, " n"]:
     """Per-state scales ``1 / sqrt(M_ii)`` for the velocity-level states ``q_dot[i,j]``, ``v_a[k]``,
     ``w_a[k]`` (``M_ii`` the diagonal of the mass matrix of the structure and rigid body at
@@ -154,14 +149,14 @@ def linearize_trimmed_aircraft(model, u_inf, *, m_wake: int, dt=None, trim_solut
     compiled programs as those calls. One compiled linearization per mesh, ``m_wake`` and
     coupling; ``u_inf``, ``dt``, ``numerical_damping`` and the model's arrays are traced.
     """
-    from ..coupled import CoupledSystem, NewmarkBeta, Strong, Weak, trim
+    from ..coupled import CoupledSystem, NewmarkBeta, Strong, Weak, panel_dt, trim
     from ..uvlm import FrozenWake
 
     if not model.free_flying:
         raise ValueError(f"linearize_trimmed_aircraft: model '{model.name}' is clamped; use "
                          "linearize_clamped_wing (or linearize_coupled) for wings.")
     u_inf = jnp.asarray(u_inf, jnp.float64)
-    dt = _panel_chord(model) / u_inf if dt is None else jnp.asarray(dt, jnp.float64)
+    dt = panel_dt(model, u_inf) if dt is None else jnp.asarray(dt, jnp.float64)
     if trim_solution is None:
         trim_solution = trim(model, u_inf)
     system = CoupledSystem(model, dt, integrator=NewmarkBeta(numerical_damping),

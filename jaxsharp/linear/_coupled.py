@@ -395,12 +395,11 @@ def linearize_clamped_wing(model, u_inf, settings, *, alpha=0.0, panel_chord=Non
     loads among the outputs (:func:`coupled_outputs`). Returns the
     :class:`DescriptorStateSpace` (``linearize_system(...).statespace``); jittable in
     ``u_inf``, and called outside a jit it runs ``linearize_system``'s compiled program."""
-    from ..coupled import CoupledSystem, freestream_a, static_aeroelastic
+    from ..coupled import CoupledSystem, freestream_a, panel_length, static_aeroelastic
     from ._system import linearize_system
 
     if panel_chord is None:
-        v = model.surfaces[0].offsets_a
-        panel_chord = jnp.linalg.norm(v[-1, 0] - v[0, 0]) / (v.shape[0] - 1)
+        panel_chord = panel_length(model)
     u_inf = jnp.asarray(u_inf, jnp.float64)
     dt = panel_chord / u_inf
     if q is None:

@@ -34,6 +34,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ..coupled import panel_length
 from ._coupled import _free_nodes, linearize_clamped_wing
 from ._eigen import eigen, left_right_vectors
 from ._flutter import _match, crossings
@@ -233,9 +234,8 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
         raise ValueError(f"wing_flutter: check_dt_factor must be in (0, 1); got "
                          f"{check_dt_factor}.")
     say = log if log is not None else (lambda _: None)
-    v = model.surfaces[0].offsets_a
-    m_chord = v.shape[0] - 1
-    panel = float(jnp.linalg.norm(v[-1, 0] - v[0, 0])) / m_chord
+    m_chord = model.surfaces[0].offsets_a.shape[0] - 1
+    panel = float(panel_length(model))
     m_wake = max(int(round(wake_chords * m_chord)), 2)
     base = _Linearizer(model, m_wake, panel)
     fine = None  # built on the first check
