@@ -88,6 +88,8 @@ MAX_SPEED_M_S = 340.0  # the UVLM is incompressible: speeds below Mach 1 at sea 
 # doublet amplitude and the gust angle atan(|w| / U) are held to |angle| <= 20 deg.
 MAX_ANGLE_DEG = 20.0
 MAX_SWEEP_SPEEDS = 500  # flutter: one linearization and eigen-analysis per speed
+# stability --vtk: the flight modes and this many lowest-frequency aeroelastic modes by default
+VTK_ELASTIC_MODES = 4
 # The built-in cases by kind; a case missing here is built to find its kind.
 _AIRCRAFT_CASES = ("hale", "hale-rigid")
 _WING_CASES = ("patil-wing", "goland-wing", "pazy-wing")
@@ -164,6 +166,17 @@ def angle_deg(max_abs: float = MAX_ANGLE_DEG):
 
     parse.__name__ = "angle_deg"
     return parse
+
+
+def non_negative_int(text: str) -> int:
+    """argparse ``type=``: an integer ``>= 0`` (counts that may be zero)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0; got {text}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0; got {text}")
+    return n
 
 
 def positive_int(text: str) -> int:
@@ -272,6 +285,8 @@ def _check_trim(args) -> str | None:
 
 
 def _check_stability(args) -> str | None:
+    if args.vtk_elastic is not None and not args.vtk:
+        return "argument --vtk-elastic: has no effect without --vtk."
     return (_need_aircraft(args, "stability", "; for wings use 'jaxsharp flutter'")
             or _rigid_twice(args) or _hale_mesh(args, "--n-wing", "--n-tail"))
 
@@ -755,12 +770,18 @@ def stability_result(name: str, rigid: bool = False, *, u_inf: float | None = No
                      n_wing: int = 16, n_tail: int = 4, n_fin: int = 2, n_fuselage: int = 5,
                      m_chordwise: int = 4, wake_chords: float = 15.0,
                      n_modes: int | None = None, max_rad_s: float = 60.0,
-                     check_equilibrium: bool = True) -> dict:
+                     check_equilibrium: bool = True, vtk: str | None = None,
+                     vtk_elastic: int = VTK_ELASTIC_MODES) -> dict:
     """Open-loop stability of a built-in free-flying aircraft, trimmed in level flight: the
     coupled UVLM + beam + rigid-body step linearized about trim (frozen wake of ``wake_chords``
     chords, U dt = one chordwise panel), eigenvalues with flight-mode labels. A reduced mesh by
     default (``n_wing`` etc. as in :func:`jaxsharp.cases.hale`); ``eigenvalues`` lists those
-    with ``|s| <= max_rad_s`` (1/s), least stable first."""
+    with ``|s| <= max_rad_s`` (1/s), least stable first.
+
+    ``vtk``: a directory to write mode shapes to as animated ParaView series
+    (:func:`_write_stability_vtk`): each flight mode of ``flight_modes`` (``short_period.pvd``,
+    ...) and the ``vtk_elastic`` lowest-frequency oscillatory aeroelastic modes with ``|s| <=
+    max_rad_s`` (``elastic_01.pvd``, ...); ``vtk_files`` and ``vtk_modes`` list them."""
     import jax.numpy as jnp
 
     from .coupled import panel_dt, trim
@@ -803,18 +824,57 @@ def stability_result(name: str, rigid: bool = False, *, u_inf: float | None = No
     keep = [i for i in range(len(s)) if abs(s[i]) <= max_rad_s]
     eigs = [{"re": float(s[i].real), "im": float(s[i].imag), "label": eig.labels[i]}
             for i in keep]
-    modes = {}
-    for e in eigs:  # the least stable of each flight-mode label, upper half plane
+    modes, mode_index = {}, {}
+    for i, e in zip(keep, eigs, strict=True):  # the least stable of each flight-mode label,
+        # upper half plane
         if e["label"] not in ("aeroelastic", "neutral") and e["im"] >= 0.0:
             modes.setdefault(e["label"], {"re": e["re"], "im": e["im"]})
+            mode_index.setdefault(e["label"], i)
     unstable = [e for e in eigs if e["re"] > 1e-6]
-    return {"case": name, "rigid": bool(rigid), "u_inf_m_s": speed, "n_states": n_states,
-            "dt_s": float(lin.dt), "m_wake": m_wake, "mesh": mesh,
-            "alpha_deg": float(np.rad2deg(float(sol.alpha))),
-            "elevator_deg": float(np.rad2deg(float(sol.elevator))),
-            "thrust_n": float(sol.thrust), "equilibrium_residual": res,
-            "n_eigenvalues": int(len(s)), "max_rad_s": max_rad_s, "eigenvalues": eigs,
-            "flight_modes": modes, "n_unstable": len(unstable)}
+    out = {"case": name, "rigid": bool(rigid), "u_inf_m_s": speed, "n_states": n_states,
+           "dt_s": float(lin.dt), "m_wake": m_wake, "mesh": mesh,
+           "alpha_deg": float(np.rad2deg(float(sol.alpha))),
+           "elevator_deg": float(np.rad2deg(float(sol.elevator))),
+           "thrust_n": float(sol.thrust), "equilibrium_residual": res,
+           "n_eigenvalues": int(len(s)), "max_rad_s": max_rad_s, "eigenvalues": eigs,
+           "flight_modes": modes, "n_unstable": len(unstable)}
+    if vtk:
+        elastic = sorted((i for i in keep if eig.labels[i] == "aeroelastic" and s[i].imag > 0.0),
+                         key=lambda i: s[i].imag)[:vtk_elastic]
+        picks = [(lab.replace(" ", "_"), i) for lab, i in mode_index.items()
+                 if lab != "unresolved"]
+        width = max(2, len(str(len(elastic))))
+        picks += [(f"elastic_{k + 1:0{width}d}", i) for k, i in enumerate(elastic)]
+        _log(f"writing {len(picks)} mode shapes to {vtk}")
+        out["vtk_modes"] = _write_stability_vtk(vtk, model, lin, eig, picks)
+        out["vtk_files"] = [m["file"] for m in out["vtk_modes"]]
+    return out
+
+
+def _write_stability_vtk(directory, model, lin, eig, picks) -> list[dict]:
+    """Write the eigenvectors ``picks`` (``(name, index into eig)``) of the trimmed aircraft's
+    linear model ``lin`` as animated ParaView series ``directory/<name>.pvd``
+    (:func:`jaxsharp.io.write_mode_series`: beam and lattice over one period about the trimmed
+    shape and control deflections, the deformation of :func:`jaxsharp.io.eigenvector_shape`
+    and the rigid-body motion of :func:`jaxsharp.io.eigenvector_rigid_motion`, coordinates in
+    the trimmed body frame; the default amplitude: the largest nodal displacement 10 % of the
+    beam's largest extent, the span, to first order). Returns ``[{"label", "re", "im",
+    "file"}]``."""
+    from .io import eigenvector_rigid_motion, eigenvector_shape, write_mode_series
+
+    system, trimmed = lin.statespace, lin.state.coupled
+    q, controls = np.asarray(trimmed.beam.q), np.asarray(trimmed.controls)
+    s = np.asarray(eig.s)
+    vectors = np.asarray(eig.vectors)
+    out = []
+    for file_name, i in picks:
+        shape = eigenvector_shape(system, model, vectors[:, i])
+        motion = eigenvector_rigid_motion(system, vectors[:, i], s[i])
+        path = write_mode_series(directory, model, shape, name=file_name, q=q,
+                                 controls=controls, rigid_motion=motion)
+        out.append({"label": eig.labels[i], "re": float(s[i].real), "im": float(s[i].imag),
+                    "file": str(path)})
+    return out
 
 
 def cmd_stability(args) -> int:
@@ -822,7 +882,9 @@ def cmd_stability(args) -> int:
                            n_tail=args.n_tail, n_fin=args.n_fin, n_fuselage=args.n_fuselage,
                            m_chordwise=args.m_chordwise, wake_chords=args.wake_chords,
                            n_modes=args.n_modes, max_rad_s=args.max_rad_s,
-                           check_equilibrium=not args.no_equilibrium_check)
+                           check_equilibrium=not args.no_equilibrium_check, vtk=args.vtk,
+                           vtk_elastic=(VTK_ELASTIC_MODES if args.vtk_elastic is None
+                                        else args.vtk_elastic))
 
     def table(r):
         print(f"open-loop stability of '{r['case']}'{' (rigid)' if r['rigid'] else ''} trimmed "
@@ -833,6 +895,9 @@ def cmd_stability(args) -> int:
             if e["label"] != "aeroelastic" or abs(complex(e["re"], e["im"])) < 15.0:
                 print(f"{e['re']:12.5f} {e['im']:12.5f}  {e['label']}")
         print(f"{r['n_unstable']} unstable eigenvalue(s) with |s| <= {r['max_rad_s']} 1/s")
+        for m in r.get("vtk_modes", []):
+            print(f"  {m['label']} ({m['re']:.5f} {m['im']:+.5f}i 1/s) mode shape series: "
+                  f"{m['file']}")
 
     _emit(res, args.json, table)
     return 0
@@ -1730,6 +1795,16 @@ def build_parser() -> argparse.ArgumentParser:
                     help="list eigenvalues with |s| up to this (1/s)")
     st.add_argument("--no-equilibrium-check", action="store_true",
                     help="skip the nonlinear step from trim (faster to compile)")
+    st.add_argument("--vtk", type=output_dir, default=None,
+                    help="ParaView mode shapes (a directory): one animated series per flight "
+                    "mode (short_period.pvd, phugoid.pvd, dutch_roll.pvd, ...; the Im s >= 0 "
+                    "member) and per low elastic mode (elastic_01.pvd, ...): beam and lattice "
+                    "over one period about the trimmed shape, deformation plus rigid-body "
+                    "motion in the trimmed body frame, scaled so the largest nodal "
+                    "displacement is 10 %% of the span (to first order)")
+    st.add_argument("--vtk-elastic", type=non_negative_int, default=None,
+                    help="with --vtk: how many oscillatory aeroelastic modes (lowest frequency "
+                    f"first, |s| <= --max-rad-s; default {VTK_ELASTIC_MODES}, 0 for none)")
     st.add_argument("--json", action="store_true")
     f = command("flutter", cmd_flutter, _check_flutter,
                 help="flutter and divergence speeds of a clamped wing (linearized coupled step "

@@ -135,6 +135,9 @@ BAD = [
     # output files
     ("simulate patil-wing --out /nonexistent-dir/h.npz", "--out", "directory that exists"),
     ("simulate patil-wing --plot /", "--plot", "directory that exists"),
+    ("stability hale --vtk /nonexistent-dir/modes", "--vtk", "writable directory"),
+    ("stability hale --vtk-elastic 2", "--vtk-elastic", "without --vtk"),
+    ("stability hale --vtk modes --vtk-elastic -1", "--vtk-elastic", "integer >= 0"),
 ]
 
 _ANALYSES = ("modes_result", "aero_result", "trim_result", "stability_result", "flutter_result",

@@ -29,10 +29,13 @@ near the Nyquist frequency (`jaxsharp stability hale`).
 """
 
 import json
+import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import meshio
 import numpy as np
 import pytest
 
@@ -246,6 +249,78 @@ def test_stability_cli_json(capsys, rigid):
     assert out["n_states"] == rigid[1].system.n_states
     assert {"re", "im", "label"} <= set(out["eigenvalues"][0])
     assert "short period" in out["flight_modes"] and "phugoid" in out["flight_modes"]
+
+
+def test_stability_cli_vtk_mode_shapes(capsys, tmp_path, flexible):
+    # jaxsharp stability --vtk on the flexible fixture's mesh (no --rigid: the compiled trim
+    # and linearization are the fixture's): one series per labelled flight mode (the Im s >= 0
+    # member) and per low oscillatory elastic mode, each the beam and the lattice over one
+    # period about the trimmed shape. Measured: 8 flight modes (phugoid, spiral, dutch roll,
+    # short period, roll, lateral, longitudinal, longitudinal real) and 2 elastic ones (of 4
+    # asked: |s| <= 60 1/s has no more), 24 frames of 14 beam nodes / 13 lines and 28 lattice
+    # points / 11 quads; the largest nodal displacement 9.8-10.4 % of the span (the default
+    # amplitude sets it to 10 % to first order; the rigid-body rotation is applied finite)
+    from jaxsharp.io import model_meshes
+
+    model, lin = flexible
+    out_dir = tmp_path / "modes"
+    argv = ["stability", "hale", "--vtk", str(out_dir), "--json", "--wake-chords", str(M_WAKE),
+            "--no-equilibrium-check"]
+    for k, v in MESH.items():
+        argv += [f"--{k.replace('_', '-')}", str(v)]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["n_states"] == lin.system.n_states
+    modes = out["vtk_modes"]
+    assert out["vtk_files"] == [m["file"] for m in modes]
+    labels = [m["label"] for m in modes]
+    assert set(out["flight_modes"]) - {"unresolved"} == set(labels) - {"aeroelastic"}
+    assert {"phugoid", "short period", "dutch roll"} <= set(labels)
+    assert str(out_dir / "short_period.pvd") in out["vtk_files"]
+    assert 1 <= labels.count("aeroelastic") <= 4
+    assert str(out_dir / "elastic_01.pvd") in out["vtk_files"]
+    assert all(m["im"] >= 0.0 for m in modes)
+    # the trimmed shape the frames move about
+    q = np.asarray(lin.state.beam.q)
+    trimmed = model_meshes(model, q, np.asarray(lin.state.controls))
+    span = np.ptp(q[:, :3], axis=0).max()
+    for m in modes:
+        pvd = Path(m["file"])
+        assert pvd.parent == out_dir and pvd.is_file()
+        sets = ET.parse(pvd).getroot().find("Collection").findall("DataSet")
+        assert [d.get("name") for d in sets] == ["lattice", "beam"] * 24
+        meshes = [meshio.read(pvd.parent / d.get("file")) for d in sets]
+        lattices, beams = meshes[0::2], meshes[1::2]
+        for b in beams:
+            assert b.points.shape == (model.beam.n_nodes, 3)
+            assert b.cells_dict["line"].shape == (model.beam.n_elements, 2)
+        for lat in lattices:
+            assert lat.points.shape == trimmed["lattice"].points.shape
+            assert lat.cells_dict["quad"].shape == trimmed["lattice"].cells_dict["quad"].shape
+        moved = np.stack([b.points for b in beams]) - q[:, :3]
+        peak = np.abs(moved).max()
+        print(m["label"], pvd.name, f"largest nodal displacement {peak / span:.4f} x span")
+        assert 0.09 * span < peak < 0.11 * span  # the default amplitude
+        # the shape moves: half a period apart the frames differ by about twice the peak
+        assert np.abs(beams[12].points - beams[0].points).max() > 0.5 * peak
+        assert np.abs(lattices[12].points - lattices[0].points).max() > 0.05 * peak
+    # the rigid-body rotation the frames apply (jaxsharp.io.eigenvector_rigid_motion, from the
+    # Euler-angle entries) is the integral of the body rates w_a over the eigenvalue (the
+    # step's trapezoidal rule, w dt / 2 (z + 1) / (z - 1)): measured 3e-8 to 1.4e-6 relative
+    from jaxsharp.io import eigenvector_rigid_motion
+
+    eig, s = _flight_modes(lin)
+    ss = lin.system
+    for m in modes:
+        i = int(np.argmin(np.abs(s - complex(m["re"], m["im"]))))
+        v = np.asarray(eig.vectors[:, i])
+        rotation, _ = eigenvector_rigid_motion(ss, v, s[i])
+        w = ss.states.unravel(jnp.asarray(v.real))["w_a"] \
+            + 1j * ss.states.unravel(jnp.asarray(v.imag))["w_a"]
+        z = complex(eig.z[i])
+        integral = np.asarray(w) * float(lin.dt) / 2 * (z + 1) / (z - 1)
+        scale = max(np.abs(rotation).max(), 1e-300)
+        assert np.abs(rotation - integral).max() < 1e-4 * scale, m["label"]
 
 
 def test_stability_cli_rejects_wings():

@@ -7,7 +7,7 @@ any result object (trim, linear model, eigen-analysis, time history) losslessly 
 version and the model's hash; ``export_mat`` writes a linear model for MATLAB. ParaView output
 (VTU/PVD through meshio): ``lattice_mesh``, ``wake_mesh``, ``beam_mesh``, ``state_meshes``,
 ``history_frames``, ``write_series``; mode shapes: ``mode_frames``, ``write_mode_series``,
-``eigenvector_shape``.
+``eigenvector_shape``, ``eigenvector_rigid_motion``.
 """
 
 from ._results import FORMAT as FORMAT
@@ -22,6 +22,7 @@ from ._toml import is_case_file as is_case_file
 from ._toml import load_case as load_case
 from ._toml import read_case as read_case
 from ._vtk import beam_mesh as beam_mesh
+from ._vtk import eigenvector_rigid_motion as eigenvector_rigid_motion
 from ._vtk import eigenvector_shape as eigenvector_shape
 from ._vtk import history_frames as history_frames
 from ._vtk import lattice_mesh as lattice_mesh

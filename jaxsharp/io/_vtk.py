@@ -24,7 +24,9 @@ lattice; the circulation is not in the outputs). :func:`mode_frames` /
 :func:`jaxsharp.beam.natural_modes`, or the structural part of a linear eigenvector,
 :func:`eigenvector_shape`): the beam, and the lattice of a model with surfaces, displaced by
 ``Re(amplitude * shape * exp(i phase))`` over one period, with the point data ``mode_shape_re``
-and ``mode_shape_im`` (n, 6) on the beam.
+and ``mode_shape_im`` (n, 6) on the beam; for a free-flying model also moved as a rigid body by
+the motion of its body frame in the eigenvector (:func:`eigenvector_rigid_motion`), every
+coordinate then in the body frame of the steady (trimmed) flight.
 """
 
 from __future__ import annotations
@@ -35,12 +37,13 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 __all__ = ["lattice_mesh", "wake_mesh", "beam_mesh", "pressure_jump", "model_meshes",
            "state_meshes", "history_frames", "write_vtu", "write_meshes", "write_series",
-           "mode_frames", "write_mode_series", "eigenvector_shape"]
+           "mode_frames", "write_mode_series", "eigenvector_shape", "eigenvector_rigid_motion"]
 
 _MIRROR = np.array([1.0, -1.0, 1.0])
 
@@ -277,7 +280,51 @@ def eigenvector_shape(system, model, vector) -> np.ndarray:
     return shape
 
 
-def mode_frames(model, shape, *, q=None, amplitude=None, n_frames: int = 24, images=True):
+def eigenvector_rigid_motion(system, vector, s) -> tuple[np.ndarray, np.ndarray]:
+    """The rigid-body part of an eigenvector of a free-flying coupled linear model:
+    ``(rotation, translation)``, each (3,) complex, the small rotation (rad) and the
+    displacement (m) of the body frame A away from its steady motion, both in the body axes of
+    the operating point (the trimmed frame A0, which flies on at ``v_a`` without rotating).
+
+    ``rotation = E(euler) @ d_euler`` (the body-axis rotation vector of the Euler-angle entries,
+    ``E`` as in :func:`~jaxsharp.rigid.euler_rate`); ``translation = (d_v_a + rotation x v_a) /
+    s``, the perturbed flight-path rate ``C_ga v_a`` integrated for the eigenvalue ``s`` (1/s;
+    zero translation where ``|s| < 1e-9``), with ``euler`` and ``v_a`` those of
+    ``system.x_op``. ``vector``: ``Eigen.vectors[:, k]``, the states of ``system`` (a
+    :class:`~jaxsharp.linear.DescriptorStateSpace` of a free-flying model, with ``'euler'`` and
+    ``'v_a'`` states). A point ``x_a`` of the body moves to ``x_a + translation + rotation x
+    x_a`` (first order); :func:`mode_frames` applies it as a finite rotation."""
+    from ..rotation import euler_to_dcm, unskew
+
+    vector = np.asarray(vector)
+    if vector.shape != (system.states.size,):
+        raise ValueError(f"eigenvector_rigid_motion: vector must have shape "
+                         f"({system.states.size},) (the states of the system); got "
+                         f"{vector.shape}.")
+    s = complex(s)
+    if not np.isfinite(s):
+        raise ValueError(f"eigenvector_rigid_motion: s must be finite (1/s); got {s}.")
+    op = system.states.unravel(system.x_op)
+    if not isinstance(op, Mapping) or "euler" not in op or "v_a" not in op:
+        raise ValueError("eigenvector_rigid_motion: the system's states have no 'euler' and "
+                         "'v_a' entries (a free-flying coupled linear model is needed).")
+    parts = [system.states.unravel(jnp.asarray(np.real(v)))
+             for v in (vector, vector.imag if np.iscomplexobj(vector) else 0 * vector.real)]
+    d_euler = np.asarray(parts[0]["euler"]) + 1j * np.asarray(parts[1]["euler"])
+    d_v_a = np.asarray(parts[0]["v_a"]) + 1j * np.asarray(parts[1]["v_a"])
+    euler = jnp.asarray(op["euler"])
+    c_ga = euler_to_dcm(euler)
+    dc = jax.jacfwd(euler_to_dcm)(euler)  # d C_ga / d euler_k in the last axis
+    e = np.stack([np.asarray(unskew(c_ga.T @ dc[:, :, k])) for k in range(3)], axis=1)
+    rotation = e @ d_euler
+    v_a = np.asarray(op["v_a"], float)
+    rate = d_v_a + np.cross(rotation, v_a)
+    translation = rate / s if abs(s) >= 1e-9 else np.zeros(3, complex)
+    return rotation, translation
+
+
+def mode_frames(model, shape, *, q=None, amplitude=None, n_frames: int = 24, images=True,
+                controls=None, rigid_motion=None):
     """``(frames, phases)`` of a mode shape over one period, for :func:`write_series`.
 
     ``model``: an :class:`~jaxsharp.coupled.AeroelasticModel` (frames ``{"lattice", "beam"}``,
@@ -285,10 +332,17 @@ def mode_frames(model, shape, *, q=None, amplitude=None, n_frames: int = 24, ima
     ``shape`` (n, 6), real or complex, nodal ``[R_a, psi]`` (``Modes.shapes[k]``, or
     :func:`eigenvector_shape`). Frame ``k`` is the state ``q + Re(amplitude * shape *
     exp(i phase_k))``, ``phase_k = 2 pi k / n_frames`` (rad), about ``q`` (default the
-    reference state). ``amplitude`` (default: the largest nodal translation 10 % of the
-    beam's largest extent, or the largest rotation 0.1 rad for a shape without translation).
-    The beam carries ``mode_shape_re`` and ``mode_shape_im`` (n, 6) as point data."""
+    reference state), with the control deflections ``controls`` (rad, default zero).
+    ``rigid_motion``: ``(rotation, translation)`` (3,) each, real or complex (rad, m;
+    :func:`eigenvector_rigid_motion`): every point of frame ``k`` is then also moved by the
+    finite rotation of ``Re(amplitude * rotation * exp(i phase_k))`` about the origin of A and
+    by ``Re(amplitude * translation * exp(i phase_k))`` (the point data stay those of the body
+    frame). ``amplitude`` (default: the largest nodal translation, rigid motion included,
+    10 % of the beam's largest extent, or the largest rotation 0.1 rad for a shape without
+    translation). The beam carries ``mode_shape_re`` and ``mode_shape_im`` (n, 6) as point
+    data."""
     from ..beam import BeamModel, reference_state
+    from ..rotation import crv_to_dcm
 
     beam = model if isinstance(model, BeamModel) else model.beam
     shape = np.asarray(shape)
@@ -301,14 +355,25 @@ def mode_frames(model, shape, *, q=None, amplitude=None, n_frames: int = 24, ima
     if n_frames < 1:
         raise ValueError(f"mode_frames: n_frames must be >= 1; got {n_frames}.")
     q0 = np.asarray(reference_state(beam) if q is None else q, float)
+    if rigid_motion is None:
+        rotation = translation = np.zeros(3)
+    else:
+        rotation, translation = (np.asarray(a) for a in rigid_motion)
+        if rotation.shape != (3,) or translation.shape != (3,):
+            raise ValueError(f"mode_frames: rigid_motion must be (rotation (3,), translation "
+                             f"(3,)); got shapes {rotation.shape}, {translation.shape}.")
+        if not (np.all(np.isfinite(rotation)) and np.all(np.isfinite(translation))):
+            raise ValueError("mode_frames: rigid_motion has non-finite entries.")
     if amplitude is None:
-        translation = np.max(np.abs(shape[:, :3]), initial=0.0)
-        rotation = np.max(np.abs(shape[:, 3:]), initial=0.0)
+        moved = shape[:, :3] + translation + np.cross(rotation, q0[:, :3])
+        translation_max = np.max(np.abs(moved), initial=0.0)
+        rotation_max = max(np.max(np.abs(shape[:, 3:]), initial=0.0),
+                           np.max(np.abs(rotation)))
         extent = float(np.max(np.ptp(q0[:, :3], axis=0), initial=0.0)) or 1.0
-        if translation > 0:
-            amplitude = 0.1 * extent / translation
-        elif rotation > 0:
-            amplitude = 0.1 / rotation
+        if translation_max > 0:
+            amplitude = 0.1 * extent / translation_max
+        elif rotation_max > 0:
+            amplitude = 0.1 / rotation_max
         else:
             raise ValueError("mode_frames: the shape is zero.")
     phases = 2.0 * np.pi * np.arange(n_frames) / n_frames
@@ -319,17 +384,25 @@ def mode_frames(model, shape, *, q=None, amplitude=None, n_frames: int = 24, ima
         b.point_data["mode_shape_re"] = np.real(shape).astype(float)
         b.point_data["mode_shape_im"] = np.imag(shape).astype(float)
         if isinstance(model, BeamModel) or not model.surfaces:
-            frames.append({"beam": b})
+            frame = {"beam": b}
         else:
-            lat = _deformed_lattice(model, qk, None)
-            frames.append({"lattice": lattice_mesh(lat, images=images), "beam": b})
+            lat = _deformed_lattice(model, qk, controls)
+            frame = {"lattice": lattice_mesh(lat, images=images), "beam": b}
+        if rigid_motion is not None:
+            c = np.asarray(crv_to_dcm(jnp.asarray(np.real(amplitude * rotation
+                                                          * np.exp(1j * phase)))))
+            t = np.real(amplitude * translation * np.exp(1j * phase))
+            for mesh in frame.values():
+                mesh.points = mesh.points @ c.T + t
+        frames.append(frame)
     return frames, [float(p) for p in phases]
 
 
 def write_mode_series(directory, model, shape, *, name: str = "mode", q=None, amplitude=None,
-                      n_frames: int = 24, images=True) -> Path:
+                      n_frames: int = 24, images=True, controls=None,
+                      rigid_motion=None) -> Path:
     """Write a mode shape as an animated series ``directory/<name>.pvd`` (:func:`mode_frames`;
     the "time" of each frame is its phase in rad, one period). Returns the ``.pvd`` path."""
     frames, phases = mode_frames(model, shape, q=q, amplitude=amplitude, n_frames=n_frames,
-                                 images=images)
+                                 images=images, controls=controls, rigid_motion=rigid_motion)
     return write_series(directory, frames, phases, name=name)
