@@ -105,9 +105,10 @@ def _gauss_frames(qe, frame_ab):
 
 
 def _nodal_omega_a(q_node, q_dot_node):
-    """Angular velocity (rad/s) of a nodal triad relative to A, in A: C(psi) T(psi) psi_dot."""
-    psi = q_node[3:]
-    return crv_to_dcm(psi) @ crv_tangent(psi) @ q_dot_node[3:]
+    """Angular velocity (rad/s) of a nodal triad relative to A, in A: ``C(psi) T(psi) psi_dot
+    = T(psi)^T psi_dot`` (``C T = T^T``: the rotation matrix is not formed, one CRV function less
+    to differentiate three times in the Newton matrix)."""
+    return crv_tangent(q_node[3:]).T @ q_dot_node[3:]
 
 
 def _element_kinetic_energy(qe, qe_dot, v_a, w_a, frame_ab, length, mass):

@@ -51,12 +51,13 @@ def _inertial(kinetic, q, q_dot, q_ddot, nu, nu_dot):
     """Lagrange inertia terms of a kinetic energy ``kinetic(q, q_dot, v_a, w_a)`` of local DOFs
     ``q (k, 6)``: ``(d/dt dT/dq_dot - dT/dq, d/dt dT/dnu + rigid cross terms)``."""
 
-    def grad_t(q_, qd_, nu_):
-        return jax.grad(lambda a, b, c: kinetic(a, b, c[:3], c[3:]), argnums=(0, 1, 2))(
-            q_, qd_, nu_)
+    def momenta(q_, qd_, nu_):  # (dT/dq_dot, dT/dnu): T is quadratic in the velocities
+        return jax.grad(lambda b, c: kinetic(q_, b, c[:3], c[3:]), argnums=(0, 1))(qd_, nu_)
 
-    (dt_dq, _, dt_dnu), (_, ddt_dqd, ddt_dnu) = jax.jvp(
-        grad_t, (q, q_dot, nu), (q_dot, q_ddot, nu_dot))
+    # d/dt of the momenta along (q_dot, q_ddot, nu_dot); dT/dq apart, outside that jvp (its
+    # tangent, unused, was traced with it)
+    (_, dt_dnu), (ddt_dqd, ddt_dnu) = jax.jvp(momenta, (q, q_dot, nu), (q_dot, q_ddot, nu_dot))
+    dt_dq = jax.grad(lambda a: kinetic(a, q_dot, nu[:3], nu[3:]))(q)
     v, w = nu[:3], nu[3:]
     p_v, p_w = dt_dnu[:3], dt_dnu[3:]
     r_v = ddt_dnu[:3] + jnp.cross(w, p_v)
