@@ -129,7 +129,11 @@ def _static_preconditioner(x, args, lam, jvp_fn):
     return _structural_tangent_free(model, q, u_inf_a, controls, thrust, gravity_a, lam)
 
 
-@eqx.filter_jit
+_STATIC_AE_FAILED = ("static_aeroelastic: Newton did not converge{detail} (beyond static "
+                     "divergence, or too large a load); inspect with throw=False "
+                     "(residual_norm).")
+
+
 def static_aeroelastic(model: AeroelasticModel, u_inf, alpha, *, controls=None, thrust=None,
                        gravity: bool = True, q0=None, max_steps: int = 40,
                        n_load_steps: int = 4, throw: bool = True) -> StaticAeroelasticSolution:
@@ -138,8 +142,32 @@ def static_aeroelastic(model: AeroelasticModel, u_inf, alpha, *, controls=None, 
     ``u_inf`` (m/s), ``alpha`` (rad, incidence of the free stream in the x_a-z_a plane);
     ``controls`` (c,) rad, ``thrust`` (p,) N; gravity along -z_a when ``gravity``. The loads
     are applied in ``n_load_steps`` increments (large deflections). Raises
-    (``throw``) with the residual when Newton does not converge (e.g. beyond divergence).
+    (``throw``) with the residual when Newton does not converge (e.g. beyond divergence): a
+    ``RuntimeError`` after the compiled solve, or ``eqx.error_if`` under an outer
+    transformation. The compiled solve itself (one program per mesh, ``gravity``,
+    ``max_steps`` and ``n_load_steps``) has no Python callback, so the persistent compilation
+    cache keeps it.
     """
+    # floats as float64 arrays: a Python float would be static to filter_jit (a new speed or
+    # incidence compiled again)
+    u_inf, alpha = jnp.asarray(u_inf, jnp.float64), jnp.asarray(alpha, jnp.float64)
+    sol = _static_aeroelastic_jit(model, u_inf, alpha, controls=controls, thrust=thrust,
+                                  gravity=gravity, q0=q0, max_steps=max_steps,
+                                  n_load_steps=n_load_steps)
+    if not throw:
+        return sol
+    if not isinstance(sol.converged, jax.core.Tracer):
+        if not bool(sol.converged):
+            raise RuntimeError(_STATIC_AE_FAILED.format(
+                detail=f" (residual max-norm {float(sol.residual_norm):.3e})"))
+        return sol
+    q = eqx.error_if(sol.q, ~sol.converged, _STATIC_AE_FAILED.format(detail=""))
+    return eqx.tree_at(lambda s_: s_.q, sol, q)
+
+
+@eqx.filter_jit
+def _static_aeroelastic_jit(model, u_inf, alpha, *, controls, thrust, gravity, q0, max_steps,
+                            n_load_steps):
     if model.free_flying:
         raise ValueError("static_aeroelastic needs a clamped model; use trim() for an aircraft.")
     beam = model.beam
@@ -153,10 +181,6 @@ def static_aeroelastic(model: AeroelasticModel, u_inf, alpha, *, controls=None, 
                        max_steps=max_steps, project=_project, n_load_steps=n_load_steps,
                        preconditioner=_static_preconditioner)
     q = from_free(beam, sol.x, reference_state(beam))
-    if throw:
-        q = eqx.error_if(q, ~sol.converged, "static_aeroelastic: Newton did not converge "
-                         "(beyond static divergence, or too large a load); inspect with "
-                         "throw=False (residual_norm).")
     aero, loads = steady_loads(model, q, u_inf_a, controls)
     return StaticAeroelasticSolution(q, aero, loads.lift, loads.drag, loads.force_a,
                                      sol.residual_norm, sol.n_steps, sol.converged)
