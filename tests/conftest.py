@@ -50,7 +50,12 @@ def pytest_collection_modifyitems(config, items):
              "test_notebooks.py": 4,
              "test_coupled_aircraft.py": 0, "test_linear_coupled.py": 1,
              "test_control_gla.py": 2, "test_coupled_dynamics.py": 3, "test_system.py": 3}
-    items.sort(key=lambda it: order.get(it.path.name, -1))
+    # notebook 07 first among the notebooks, straight after test_design: its trim gradient (jacfwd
+    # through the trim, 56-70 s to compile) is a program with a Python callback (lineax's error
+    # check of the implicit-function solve), which the persistent cache does not keep; it is
+    # reused only from memory, and after notebooks 01-06 JAX's in-memory caches had let it go
+    # (compiled again in the dry run at f380944: 70 s)
+    items.sort(key=lambda it: (order.get(it.path.name, -1), "07_design" not in it.name))
 
 
 # files whose compiled programs the next file of their group uses (the small hale's trim,

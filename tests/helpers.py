@@ -5,6 +5,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+# XLA's cheapest optimisation level (LLVM -O0, its expensive passes off), for a test's own
+# program that is compiled for one check and run a few times: compiling, not running, is then
+# what it costs (test_system: a 30-step closed-loop march compiles in 49 s instead of ~150 s,
+# its reverse mode in 144 s instead of 443 s). Not for library entry points: those programs are
+# shared with the notebooks and the CLI through the persistent cache, and the options are part
+# of the key.
+CHEAP_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
+
 
 def tree_allclose(a, b, rtol=1e-10, atol=1e-12):
     """True when every array leaf of two pytrees agrees."""

@@ -7,6 +7,8 @@ jax.jacfwd, the step residual, jit/vmap, gradients through simulate against fini
 Meshes are small (2-6 elements) to keep the default run short.
 """
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.flatten_util
@@ -14,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg as sl
+from helpers import CHEAP_COMPILE
 
 from jaxsharp import rotation
 from jaxsharp.beam import _dynamics as bd
@@ -113,8 +116,9 @@ def test_elementwise_jacobian_matches_jacfwd(free_flying):
     x = bd._unknowns(layout, state) + 0.1 * jnp.sin(jnp.arange(layout.n))
     fn = lambda y: bd._step_residual(y, model, state, loads, dt, settings, gravity)  # noqa: E731
 
-    # one program for both matrices (eager, the third-order jacfwd dispatches op by op: minutes)
-    @jax.jit
+    # one program for both matrices (eager, the third-order jacfwd dispatches op by op:
+    # minutes), compiled cheaply: it runs twice
+    @functools.partial(jax.jit, compiler_options=CHEAP_COMPILE)
     def both(y):
         q_ddot, nu_dot = bd._split_unknowns(layout, state, y)
         state_next = eqx.tree_at(lambda s: (s.q_ddot, s.v_a_dot, s.w_a_dot), state,
@@ -137,7 +141,8 @@ def test_step_satisfies_residual_and_linearises():
     loads = loaded(model)
     gravity = jnp.array([0.0, 0.0, -9.81])
 
-    @jax.jit  # one program (eager, the residual's jacfwd dispatches op by op: minutes)
+    # one program (eager, the residual's jacfwd dispatches op by op: minutes), run once
+    @functools.partial(jax.jit, compiler_options=CHEAP_COMPILE)
     def run(state):
         nxt = bd.newmark_step(model, state, loads, 0.02, settings, gravity)
         x_next, unravel = jax.flatten_util.ravel_pytree(nxt)
@@ -175,7 +180,8 @@ def _flap_run(alpha, n_steps, amp=1e-4, stiffness_damping=(None,)):
     q = bm.from_free(model, bm.to_free(model, bm.reference_state(model)) + amp * phi)
     dt = 2 * np.pi / omega / 40
     march = jax.jit(lambda s, settings: bd.simulate(model, s, bm.zero_loads(model), dt,
-                                                    n_steps, settings))
+                                                    n_steps, settings),
+                    compiler_options=CHEAP_COMPILE)
     sols = []
     for c_s in stiffness_damping:
         settings = bd.Newmark(alpha, c_s)
@@ -449,7 +455,7 @@ def test_forward_mode_through_the_step_matches_finite_differences():
         return z, z
 
     # one program for the value and its jacfwd (evaluated at the three points)
-    f = jax.jit(jax.jacfwd(tip_twice, has_aux=True))
+    f = jax.jit(jax.jacfwd(tip_twice, has_aux=True), compiler_options=CHEAP_COMPILE)
     jac = f(state.q_dot)[0]
     h, k = 1e-6, (2, 3)
     fd = (f(state.q_dot.at[k].add(h))[1] - f(state.q_dot.at[k].add(-h))[1]) / (2 * h)

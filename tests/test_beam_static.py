@@ -4,6 +4,7 @@ Meshes are limited to 8, 16 and 32 elements of one chain topology (clamped node 
 solve compiles once per size and is shared by all cases (new array values do not recompile).
 """
 
+import functools
 import json
 import pathlib
 
@@ -12,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import finite_difference_jvp, random_like
+from helpers import CHEAP_COMPILE, finite_difference_jvp, random_like
 
 from jaxsharp import beam
 from jaxsharp import rotation as rot
@@ -180,7 +181,7 @@ def test_implicit_derivatives_forward_reverse_and_fd():
         return sum(jnp.sum(x * y) for x, y in zip(jax.tree_util.tree_leaves(a),
                                                  jax.tree_util.tree_leaves(b), strict=True))
 
-    @jax.jit
+    @functools.partial(jax.jit, compiler_options=CHEAP_COMPILE)  # compiled for one call
     def derivatives(m, l, d1, d2):
         _, f_jvp = jax.linearize(_tip_z, m, l)
         grads = jax.linear_transpose(f_jvp, m, l)(jnp.array(1.0))

@@ -14,6 +14,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import CHEAP_COMPILE
 
 from jaxsharp.cases import patil_wing
 from jaxsharp.coupled import (
@@ -83,7 +84,8 @@ def test_weak_and_strong_coupling_agree(weak_runs):
     # at every step) agree to a small fraction of the response amplitude (bound 5 %), and the
     # last sub-iteration moved the structure by less than 1e-6 m (converged coupling).
     model, runs = weak_runs
-    strong = eqx.filter_jit(lambda m, u: _march(m, u, 40, 3).outputs)(model, jnp.asarray(24.0))
+    strong = eqx.filter_jit(lambda m, u: _march(m, u, 40, 3).outputs,  # one call
+                            compiler_options=CHEAP_COMPILE)(model, jnp.asarray(24.0))
     tw_weak = np.asarray(runs[24.0].q[:40, -1, 4])
     tw_strong = np.asarray(strong.q[:, -1, 4])
     diff = np.abs(tw_weak - tw_strong).max() / np.abs(tw_strong).max()

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import CHEAP_COMPILE
 
 from jaxsharp.cases import HALE_SPEED, hale
 from jaxsharp.coupled import (
@@ -181,7 +182,10 @@ def test_trimmed_alpha_derivative_in_wing_gj_matches_fd(flexible):
     def alpha(scale):
         return trim(_with_wing_gj(model, scale), u).alpha
 
-    _, d_ad = jax.jvp(alpha, (jnp.asarray(1.0),), (jnp.asarray(1.0),))
+    # the jvp in a program of the test's own, compiled cheaply (one call); the differences run
+    # the fixture's compiled trim
+    d_ad = eqx.filter_jit(lambda s: jax.jvp(alpha, (s,), (jnp.ones_like(s),))[1],
+                          compiler_options=CHEAP_COMPILE)(jnp.asarray(1.0))
     eps = 1e-2
     d_fd = (alpha(jnp.asarray(1.0 + eps)) - alpha(jnp.asarray(1.0 - eps))) / (2 * eps)
     # a stiffer wing twists less (less wash-in), so it needs more AoA

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import finite_difference_jvp, random_like
+from helpers import CHEAP_COMPILE, finite_difference_jvp, random_like
 
 import jaxsharp.beam as jb
 import jaxsharp.linear as jl
@@ -138,8 +138,8 @@ def test_dense_vs_matrix_free_and_nonlinear(beam):
     # residual's): tip deflection ~ 1e-2 m on a 16 m span, so geometric nonlinearity is
     # O((w/L)^2) ~ 1e-6 relative; Newton tolerance 1e-9. Agreement to 1e-4 of the peak.
     loads = jax.vmap(beam["loads_of"])({"tip_force_a": us})
-    sol = eqx.filter_jit(jb.simulate)(beam["model"], x0, loads, beam["dt"], n,
-                                      beam["settings"])
+    sol = eqx.filter_jit(jb.simulate, compiler_options=CHEAP_COMPILE)(  # one call
+        beam["model"], x0, loads, beam["dt"], n, beam["settings"])
     nl_tip = sol.states.q[:, -1, :3] - beam["model"].node_positions_a[-1]
     lin_tip = jax.vmap(lambda x: ss.states.unravel(ss.x_op + x).q[-1, :3])(dense.x) - \
         beam["model"].node_positions_a[-1]

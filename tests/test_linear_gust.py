@@ -11,6 +11,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import CHEAP_COMPILE
 
 import jaxsharp.linear as jl
 from jaxsharp.beam import reference_state
@@ -79,9 +80,9 @@ def test_linear_gust_response_matches_nonlinear(case):
     model, q0, ss, s0 = case
     gust = _gust()
     dt = 1.0 / M_CHORD / U
-    sol = eqx.filter_jit(lambda m, s, g: coupled_simulate(
-        m, s, dt, N_STEPS, SETTINGS, u_inf_a=freestream_a(U, 0.0), field=g, throw=False)
-    )(model, s0, gust)
+    sol = eqx.filter_jit(lambda m, s, g: coupled_simulate(  # one call
+        m, s, dt, N_STEPS, SETTINGS, u_inf_a=freestream_a(U, 0.0), field=g, throw=False),
+        compiler_options=CHEAP_COMPILE)(model, s0, gust)
     tip_nl = np.asarray(sol.outputs.tip_deflection)
     lin = ss.simulate(None, jl.gust_inputs(ss, model, s0, gust, N_STEPS))
     k = ss.outputs.index("tip_deflection")
