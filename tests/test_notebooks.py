@@ -74,7 +74,8 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     cells = _code_cells(nb)
     if path.name in _FRESH_PROCESS:
         out = subprocess.run([sys.executable, "-c", _RUNNER, str(path), path.name], cwd=tmp_path,
-                             env=dict(os.environ), capture_output=True, text=True)
+                             env=dict(os.environ), capture_output=True, text=True,
+                             timeout=1200)
         print(out.stdout, out.stderr[-4000:])
         assert out.returncode == 0, f"{path.name} failed in its own process:\n{out.stderr[-4000:]}"
         return
