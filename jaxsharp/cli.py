@@ -168,26 +168,26 @@ def angle_deg(max_abs: float = MAX_ANGLE_DEG):
     return parse
 
 
-def non_negative_int(text: str) -> int:
-    """argparse ``type=``: an integer ``>= 0`` (counts that may be zero)."""
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0; got {text}") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0; got {text}")
-    return n
+def _int_at_least(low: int, name: str, doc: str):
+    """argparse ``type=``: an integer ``>= low``."""
+
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low}; got {text}") from None
+        if n < low:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {low}; got {text}")
+        return n
+
+    parse.__name__, parse.__doc__ = name, doc
+    return parse
 
 
-def positive_int(text: str) -> int:
-    """argparse ``type=``: an integer ``>= 1`` (counts: elements, panels, modes)."""
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1; got {text}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1; got {text}")
-    return n
+non_negative_int = _int_at_least(0, "non_negative_int", "argparse ``type=``: an integer "
+                                 "``>= 0`` (counts that may be zero).")
+positive_int = _int_at_least(1, "positive_int", "argparse ``type=``: an integer ``>= 1`` "
+                             "(counts: elements, panels, modes).")
 
 
 def case_name(text: str) -> str:

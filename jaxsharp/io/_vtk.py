@@ -37,7 +37,6 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -287,14 +286,14 @@ def eigenvector_rigid_motion(system, vector, s) -> tuple[np.ndarray, np.ndarray]
     the operating point (the trimmed frame A0, which flies on at ``v_a`` without rotating).
 
     ``rotation = E(euler) @ d_euler`` (the body-axis rotation vector of the Euler-angle entries,
-    ``E`` as in :func:`~jaxsharp.rigid.euler_rate`); ``translation = (d_v_a + rotation x v_a) /
+    :func:`~jaxsharp.rigid.euler_rate_matrix`); ``translation = (d_v_a + rotation x v_a) /
     s``, the perturbed flight-path rate ``C_ga v_a`` integrated for the eigenvalue ``s`` (1/s;
     zero translation where ``|s| < 1e-9``), with ``euler`` and ``v_a`` those of
     ``system.x_op``. ``vector``: ``Eigen.vectors[:, k]``, the states of ``system`` (a
     :class:`~jaxsharp.linear.DescriptorStateSpace` of a free-flying model, with ``'euler'`` and
     ``'v_a'`` states). A point ``x_a`` of the body moves to ``x_a + translation + rotation x
     x_a`` (first order); :func:`mode_frames` applies it as a finite rotation."""
-    from ..rotation import euler_to_dcm, unskew
+    from ..rigid import euler_rate_matrix
 
     vector = np.asarray(vector)
     if vector.shape != (system.states.size,):
@@ -312,11 +311,7 @@ def eigenvector_rigid_motion(system, vector, s) -> tuple[np.ndarray, np.ndarray]
              for v in (vector, vector.imag if np.iscomplexobj(vector) else 0 * vector.real)]
     d_euler = np.asarray(parts[0]["euler"]) + 1j * np.asarray(parts[1]["euler"])
     d_v_a = np.asarray(parts[0]["v_a"]) + 1j * np.asarray(parts[1]["v_a"])
-    euler = jnp.asarray(op["euler"])
-    c_ga = euler_to_dcm(euler)
-    dc = jax.jacfwd(euler_to_dcm)(euler)  # d C_ga / d euler_k in the last axis
-    e = np.stack([np.asarray(unskew(c_ga.T @ dc[:, :, k])) for k in range(3)], axis=1)
-    rotation = e @ d_euler
+    rotation = np.asarray(euler_rate_matrix(jnp.asarray(op["euler"]))) @ d_euler
     v_a = np.asarray(op["v_a"], float)
     rate = d_v_a + np.cross(rotation, v_a)
     translation = rate / s if abs(s) >= 1e-9 else np.zeros(3, complex)

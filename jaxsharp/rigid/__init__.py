@@ -2,6 +2,7 @@
 
 from ._kinematics import euler_angles as euler_angles
 from ._kinematics import euler_rate as euler_rate
+from ._kinematics import euler_rate_matrix as euler_rate_matrix
 from ._kinematics import gravity_a as gravity_a
 from ._kinematics import gravity_g as gravity_g
 from ._kinematics import position_g_dot as position_g_dot

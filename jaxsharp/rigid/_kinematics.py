@@ -28,6 +28,7 @@ __all__ = [
     "quat_ga_normalize",
     "euler_angles",
     "euler_rate",
+    "euler_rate_matrix",
     "gravity_a",
     "gravity_g",
     "position_g_dot",
@@ -61,16 +62,19 @@ def euler_angles(quat_ga: Float[Array, "4"]) -> Float[Array, "3"]:
     return dcm_to_euler(quat_to_dcm(quat_ga))
 
 
-def euler_rate(euler: Float[Array, "3"], w_a: Float[Array, "3"]) -> Float[Array, "3"]:
-    """Rates of ``(roll, pitch, yaw)`` (rad/s) for the angular velocity ``w_a`` (rad/s, in A).
-
-    ``w_a = E(euler) @ euler_dot`` with column k of E the axial vector of
-    ``C_ga^T dC_ga/d euler_k`` (from jax, no hand-derived matrix); singular at pitch = +-pi/2.
-    """
+def euler_rate_matrix(euler: Float[Array, "3"]) -> Float[Array, "3 3"]:
+    """``E(euler)`` with ``w_a = E @ euler_dot`` (angular velocity in A, rad/s): column k is the
+    axial vector of ``C_ga^T dC_ga/d euler_k`` (from jax, no hand-derived matrix); also the
+    body-axis rotation vector of small Euler-angle changes. Singular at pitch = +-pi/2."""
     c_ga = euler_to_dcm(euler)
     dc = jax.jacfwd(euler_to_dcm)(euler)  # (3, 3, 3): d C_ga / d euler_k in the last axis
-    e = jax.vmap(lambda dck: unskew(c_ga.T @ dck), in_axes=2, out_axes=1)(dc)
-    return jnp.linalg.solve(e, w_a)
+    return jax.vmap(lambda dck: unskew(c_ga.T @ dck), in_axes=2, out_axes=1)(dc)
+
+
+def euler_rate(euler: Float[Array, "3"], w_a: Float[Array, "3"]) -> Float[Array, "3"]:
+    """Rates of ``(roll, pitch, yaw)`` (rad/s) for the angular velocity ``w_a`` (rad/s, in A):
+    ``euler_dot = E(euler)^-1 w_a`` (:func:`euler_rate_matrix`)."""
+    return jnp.linalg.solve(euler_rate_matrix(euler), w_a)
 
 
 def gravity_g(g: ArrayLike = STANDARD_GRAVITY) -> Float[Array, "3"]:
