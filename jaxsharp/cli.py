@@ -1726,6 +1726,38 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def figures_result(out: str = "docs/figures", mesh: str = "standard") -> dict:
+    """The published figures of the ``hale`` aircraft (:func:`jaxsharp.figures.make_figures`:
+    trimmed shape, eigenvalue map, short-period mode, the seed's Figs. 7 and 8) as PNG files
+    and an index ``README.md`` in the directory ``out``, on the mesh ``mesh`` (``small``: the
+    tests' coarse hale; ``standard``: the committed figures')."""
+    from .figures import make_figures
+
+    return make_figures(out, mesh, log=_log)
+
+
+def cmd_figures(args) -> int:
+    res = figures_result(args.out, args.mesh)
+
+    def table(r):
+        t, g, c = r["trim"]["flexible"], r["gust"], r["closed_loop"]
+        sp = r["flight_modes"]["flexible"].get("short_period")
+        print(f"figures of 'hale' (mesh {r['mesh']}, {r['n_states']} states) in {r['out_dir']}, "
+              f"{r['wall_time_s']:.0f} s:")
+        for name in r["files"]:
+            print(f"  {name}")
+        print(f"  trim: tip deflection {t['tip_deflection_m']:.3f} m, alpha "
+              f"{t['alpha_deg']:.3f} deg" + ("" if sp is None else
+                                             f"; short period {sp['re_1_s']:.3f} +- "
+                                             f"{abs(sp['im_rad_s']):.3f}i 1/s"))
+        print(f"  gust: critical length {g['critical_length_m']:.2f} m, peak dRBM "
+              f"{g['peak_rbm_variation_n_m']:.2f} N m; closed loop (Kp "
+              f"{c['kp_rad_per_n_m']:.4g} rad/(N m)) {c['rbm_reduction_percent']:.1f} % less")
+
+    _emit(res, args.json, table)
+    return 0
+
+
 # ----------------------------------------------------------------------------------------------
 # parser
 # ----------------------------------------------------------------------------------------------
@@ -1762,6 +1794,18 @@ def build_parser() -> argparse.ArgumentParser:
     d = command("demo", cmd_demo, case=False,
                 help="the main job on built-in cases, fast settings")
     d.add_argument("--json", action="store_true")
+    from .figures import MESHES
+
+    fg = command("figures", cmd_figures, case=False,
+                 help="the published figures of the hale aircraft as PNG files and an index "
+                 "README.md: trimmed shape, eigenvalue map, short-period mode, gust lengths "
+                 "(seed Fig. 7), gust-load alleviation (seed Fig. 8)")
+    fg.add_argument("--out", type=output_dir, default="docs/figures",
+                    help="the directory to write (made if missing; default docs/figures)")
+    fg.add_argument("--mesh", choices=tuple(MESHES), default="standard",
+                    help="small: the tests' coarse hale (minutes); standard (default): the "
+                    "committed figures' finer mesh")
+    fg.add_argument("--json", action="store_true")
     c = command("cases", cmd_cases, case=False, help="built-in cases with one line each")
     c.add_argument("--json", action="store_true")
     m = command("modes", cmd_modes, help="structural natural frequencies of a case")

@@ -138,11 +138,17 @@ BAD = [
     ("stability hale --vtk /nonexistent-dir/modes", "--vtk", "writable directory"),
     ("stability hale --vtk-elastic 2", "--vtk-elastic", "without --vtk"),
     ("stability hale --vtk modes --vtk-elastic -1", "--vtk-elastic", "integer >= 0"),
+    # the published figures
+    ("figures --mesh huge", "--mesh", "choose from"),
+    ("figures --mesh", "--mesh", "expected one argument"),
+    ("figures --out /dev/null", "--out", "writable directory"),
+    ("figures --out /nonexistent-dir/figures", "--out", "writable directory"),
+    ("figures hale", "hale", "unrecognized arguments"),
 ]
 
 _ANALYSES = ("modes_result", "aero_result", "trim_result", "stability_result", "flutter_result",
              "simulate_result", "simulate_aircraft_result", "demo_result", "gust_result",
-             "gust_sweep_result", "tune_result", "design_result", "_case")
+             "gust_sweep_result", "tune_result", "design_result", "figures_result", "_case")
 
 
 @pytest.fixture(scope="module")
@@ -248,7 +254,7 @@ def test_the_hale_mesh_rule_matches_the_builder():
 
 @pytest.mark.parametrize("argv", [[], ["demo"], ["cases"], ["modes"], ["aero"], ["trim"],
                                   ["stability"], ["flutter"], ["simulate"], ["gust"],
-                                  ["gust-sweep"], ["tune"], ["design"]])
+                                  ["gust-sweep"], ["tune"], ["design"], ["figures"]])
 def test_help_works(argv, nothing_runs, capsys):
     with pytest.raises(SystemExit) as exc:
         main([*argv, "--help"])
