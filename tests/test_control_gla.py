@@ -23,8 +23,10 @@ tune_gla's margin_tol). The 80 % goal is not reached within the 6 dB margin: the
 elastic mode still sets the gain (the P law reaches 84.7 % at 0.9 x critical). Nonlinear march
 (PIDController, root_moment_b[1] -> channel 3, 150 steps): hand P law peak dRBM 13.696 N m vs
 linear 13.941 N m (1.76 %). Thermal (Updraft 2 m/s, 60 m, 150 m ahead; altitude + pitch ->
-elevator PD): |dh| 4.44 -> 1.83 m, |dtheta| 0.49 -> 3.36 deg, 5.9 deg of elevator; one slow
-divergence at +2.6e-3 1/s (constant thrust).
+elevator PD): |dh| 4.37 -> 1.82 m, |dtheta| 0.49 -> 3.34 deg, 5.84 deg of elevator; one slow
+divergence at +2.97e-3 1/s with the thrust held, which a throttle loop (flight speed and
+altitude -> both propellers, 2 N/(m/s), 0.2 N/m) removes: every resolved non-neutral closed-loop
+eigenvalue then left of -0.043 1/s, |dV| 1.02 -> 0.90 m/s, |dT| 1.91 N per propeller.
 """
 
 import time
@@ -408,9 +410,43 @@ def test_nonlinear_closed_loop(hale_gust, p_law):
     assert diff < 0.05
 
 
+def _speed(g, r):
+    """The flight-speed deviation (m/s) |v_a| - |v_a0| to first order, from the v_a[0], v_a[2]
+    deviations of a response (the trim velocity (-29.90, 0, -2.45) m/s in A: x aft)."""
+    v0 = np.asarray(g.y_op[g.sensor_index(("v_a[0]", "v_a[2]"))])
+    return (v0[0] * np.asarray(r["v_a[0]"]) + v0[1] * np.asarray(r["v_a[2]"])) / np.hypot(*v0)
+
+
+def _resolved_eigs(g, pid, sensors, actuators):
+    """The closed-loop eigenvalues s = log(z) / dt (1/s) the time step resolves (|Im s| <= half
+    the Nyquist frequency; the UVLM's near-Nyquist modes left out), split into the non-neutral
+    ones (|s| >= 1e-3, largest real part first) and the neutral rest."""
+    z = np.linalg.eigvals(np.asarray(closed_loop_matrix(g, pid, sensors, actuators)))
+    z = z[np.abs(z) > 0]
+    s = np.log(z.astype(complex)) / float(g.dt)
+    s = s[np.abs(s.imag) <= 0.5 * np.pi / float(g.dt)]
+    live = s[np.abs(s) >= 1e-3]
+    return live[np.argsort(-live.real)], s[np.abs(s) < 1e-3]
+
+
 def test_elevator_altitude_hold_through_thermal(hale_gust):
     """A PD law altitude + pitch -> elevator (linear model) through Gedeon's updraft, 2 m/s
-    core, 60 m radius, its axis 150 m ahead on the flight path; 400 steps (13.3 s)."""
+    core, 60 m radius, its axis 150 m ahead on the flight path; 400 steps (13.3 s). Then the
+    throttle loop: flight speed (and altitude) -> both propellers' thrust beside it (one 3 x 3
+    MIMO PID), which removes the slow divergence that the elevator alone leaves at constant
+    thrust.
+
+    Measured (408 states; trim thrust 2.27 N per propeller): elevator alone |dh| 4.37 -> 1.82
+    m, |dtheta| 0.49 -> 3.34 deg, 5.84 deg of elevator, a real divergence at s = +2.97e-3 1/s
+    (altitude 1 m with +1.46 m/s of speed: the elevator holds height by trading speed, whose
+    energy nothing removes at constant thrust; over 60 s the speed error grows to -1.06 m/s).
+    With the throttle, dT = -2 N/(m/s) dV - 0.2 N/m dh per propeller: every resolved non-neutral
+    closed-loop eigenvalue left of Re s = -0.0431 1/s (that one the former divergence, now a
+    real mode; the slow ones -0.0431, -0.0543, -0.450 1/s; next the 24.98 rad/s elastic pair at
+    -0.0486 1/s, as in the open loop), only the heading neutral (|s| 6.7e-15); in the thermal
+    |dh| 1.82 m (the peak is the elevator's), dh at the end 0.63 -> 0.47 m, |dV| 1.02 -> 0.90
+    m/s, |dT| 1.91 N per propeller, below the trim thrust (the total thrust stays positive).
+    The figures hold without the thrust limit (the unlimited law's eigenvalues apply)."""
     from jaxsharp.gust import Updraft
 
     g, _ = hale_gust
@@ -418,10 +454,10 @@ def test_elevator_altitude_hold_through_thermal(hale_gust):
     field = Updraft(2.0, 60.0, centre_g=150.0 * v / np.linalg.norm(v))
     n = 400
     sens, act = ("altitude", "pitch"), ("controls[elevator]",)
-    # +1 deg of elevator (trailing edge down) sinks the aircraft (-2.05 m after 5 s): holding
+    # +1 deg of elevator (trailing edge down) sinks the aircraft (-2.01 m after 5 s): holding
     # altitude needs u = +k h, Kp < 0 in e = -y; pitch fed back the same way, Kd on altitude
     pid = PID(jnp.array([[-0.05, -2.0]]), 0.0, jnp.array([[-0.1, 0.0]]), Tf=0.1)
-    out = ("altitude", "pitch", "root_bending_moment")
+    out = ("altitude", "pitch", "root_bending_moment", "v_a[0]", "v_a[2]")
     op = linear_encounter(g, field, n, sensors=out)
     cl = closed_loop_encounter(g, pid, sens, act, field, n, outputs=out)
     fig = {k: (float(jnp.max(jnp.abs(op[s]))), float(jnp.max(jnp.abs(cl[s]))))
@@ -429,15 +465,48 @@ def test_elevator_altitude_hold_through_thermal(hale_gust):
                         ("rbm", "root_bending_moment"))}
     u = np.asarray(cl.commands[:, 0])
     st = closed_loop_stability(g, pid, sens, act)
+    live, _ = _resolved_eigs(g, pid, sens, act)
     print(f"thermal: |dh| open {fig['alt_m'][0]:.3f} m, closed {fig['alt_m'][1]:.3f} m; "
           f"|dtheta| open {np.rad2deg(fig['pitch'][0]):.3f} deg, closed "
           f"{np.rad2deg(fig['pitch'][1]):.3f} deg; |dRBM| {fig['rbm']}; |elevator| "
           f"{np.rad2deg(np.max(np.abs(u))):.2f} deg, |rate| "
-          f"{np.rad2deg(np.max(np.abs(np.diff(u, prepend=0.0)))) / float(g.dt):.1f} deg/s; {st}")
-    # measured 4.44 m -> 1.83 m (-59 %): assert at least 50 % within the 10 deg limit; the
-    # pitch excursion grows (0.49 -> 3.4 deg: the law trades attitude for height)
+          f"{np.rad2deg(np.max(np.abs(np.diff(u, prepend=0.0)))) / float(g.dt):.1f} deg/s; {st}; "
+          f"largest resolved eigenvalues {live[:3]}")
+    # measured 4.37 m -> 1.82 m (-58 %): assert at least 50 % within the 10 deg limit; the
+    # pitch excursion grows (0.49 -> 3.3 deg: the law trades attitude for height)
     assert fig["alt_m"][1] <= 0.5 * fig["alt_m"][0]
     assert np.max(np.abs(u)) <= LIMIT
-    # altitude feedback at constant thrust leaves one slow divergence (measured +2.6e-3 1/s,
-    # a time constant of ~390 s, 30 times the encounter): bounded here, not hidden
-    assert st.max_real < 5e-3
+    # altitude feedback at constant thrust leaves one slow real divergence (measured +2.97e-3
+    # 1/s, a time constant of ~340 s, 25 times the encounter): bounded here, not hidden
+    assert 1e-3 < live[0].real < 5e-3 and abs(live[0].imag) < 1e-9
+
+    # the throttle loop: sensors altitude, pitch, v_a[0] (m/s; x_a aft, so a speed loss is
+    # dv_a[0] > 0 and needs more thrust, u = +k dv_a[0]: Kp < 0); both propellers (N each)
+    sens3 = ("altitude", "pitch", "v_a[0]")
+    act3 = ("controls[elevator]", "thrust[0]", "thrust[1]")
+    k_v, k_h = 2.0, 0.2  # N/(m/s), N/m per propeller
+    kp = jnp.array([[-0.05, -2.0, 0.0], [k_h, 0.0, -k_v], [k_h, 0.0, -k_v]])
+    kd = jnp.zeros((3, 3)).at[0, 0].set(-0.1)
+    pid3 = PID(kp, 0.0, kd, Tf=0.1)
+    cl3 = closed_loop_encounter(g, pid3, sens3, act3, field, n, outputs=out)
+    live3, neutral3 = _resolved_eigs(g, pid3, sens3, act3)
+    slow3 = live3[np.abs(live3) < 1.0]
+    dv, dv3 = np.max(np.abs(_speed(g, cl))), np.max(np.abs(_speed(g, cl3)))
+    h_end, h3_end = float(cl["altitude"][-1]), float(cl3["altitude"][-1])
+    thrust = float(jnp.max(jnp.abs(cl3.commands[:, 1:])))
+    alt3 = float(jnp.max(jnp.abs(cl3["altitude"])))
+    print(f"with the throttle loop: largest resolved eigenvalues {live3[:3]}, slow ones "
+          f"{slow3}, neutral {neutral3}; |dh| {alt3:.3f} m, dh at 13.3 s {h_end:.3f} -> "
+          f"{h3_end:.3f} m; |dV| {dv:.3f} -> {dv3:.3f} m/s; |dT| {thrust:.2f} N per propeller; "
+          f"|elevator| {np.rad2deg(float(jnp.max(jnp.abs(cl3.commands[:, 0])))):.2f} deg")
+    # stable: every resolved non-neutral eigenvalue left of the axis, the slow ones (the former
+    # divergence among them) left of -0.02 1/s (measured -0.043: half of it, for the model's
+    # round-off and mesh changes); the only neutral one the heading (measured |s| 6.7e-15)
+    assert live3[0].real < 0.0 and np.all(slow3.real < -0.02)
+    assert len(neutral3) == 1 and abs(neutral3[0]) < 1e-9
+    # the thermal: the same altitude peak within 1 % (the elevator sets it), less speed error
+    # (1.02 -> 0.90 m/s measured) and less altitude left at the end (0.63 -> 0.47 m); the
+    # thrust change below the 2.27 N trim thrust per propeller (measured 1.91 N)
+    assert abs(alt3 - fig["alt_m"][1]) < 0.01 * fig["alt_m"][1]
+    assert dv3 < 0.95 * dv and abs(h3_end) < 0.85 * abs(h_end)
+    assert thrust < 2.2 and float(jnp.max(jnp.abs(cl3.commands[:, 0]))) <= LIMIT
