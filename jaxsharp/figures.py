@@ -243,7 +243,7 @@ def _limits(ax, meshes_list, view: str, pad: float = 0.6) -> None:
     pts = np.concatenate([m[part].points for m in meshes_list for part in ("lattice", "beam")])
     ax.set_xlim(pts[:, i].min() - pad, pts[:, i].max() + pad)
     ax.set_ylim(pts[:, j].min() - pad, pts[:, j].max() + pad)
-    ax.set_aspect("equal")
+    ax.set_aspect("equal")  # true proportions
     ax.set_xlabel(xlabel, fontsize=8)
     ax.set_ylabel(ylabel, fontsize=8)
     ax.tick_params(labelsize=7)
@@ -347,9 +347,9 @@ def _mode_figures(flex: dict, out: Path) -> tuple[list[Path], dict]:
     frames, phases = mode_frames(model, shape, q=q, controls=controls, rigid_motion=motion,
                                  n_frames=24)
     trimmed = _trimmed_meshes(flex)
-    strip = list(range(0, 24, 4))  # every 60 deg of phase
-    fig = _figure(figsize=(11, 1.4 * len(strip) + 0.7))
-    axes = fig.subplots(len(strip), 2, width_ratios=(2.9, 1.0))
+    strip = list(range(0, 24, 6))  # every 90 deg of phase
+    fig = _figure(figsize=(11, 2.3 * len(strip) + 0.8))
+    axes = fig.subplots(len(strip), 2, width_ratios=(2.8, 1.0))
     for row, k in enumerate(strip):
         for col, view in enumerate(_VIEWS):
             ax = axes[row, col]
@@ -361,7 +361,8 @@ def _mode_figures(flex: dict, out: Path) -> tuple[list[Path], dict]:
             ax.set_title(f"{view} view, phase {np.rad2deg(phases[k]):.0f} deg", fontsize=8)
     numbers = {**_eig_numbers(s), "period_s": 2.0 * np.pi / abs(s.imag),
                "frequency_hz": abs(s.imag) / (2.0 * np.pi), "n_frames": len(frames),
-               "amplitude": "largest nodal displacement 10 % of the span (first order)"}
+               "phase_step_deg": 360.0 * (strip[1] - strip[0]) / len(frames),
+               "amplitude": "the largest nodal displacement 10 % of the span (first order)"}
     fig.suptitle(f"flexible short period s = {s.real:.3f} +- {abs(s.imag):.3f}i 1/s (period "
                  f"{numbers['period_s']:.2f} s, damping ratio {numbers['damping_ratio']:.2f})\n"
                  "one period of the eigenvector (body frame of the trimmed flight), trimmed "
@@ -522,6 +523,11 @@ def _closed_loop_figure(g, gust: dict, out: Path):
 # ----------------------------------------------------------------------------------------------
 
 
+def _less(percent: float) -> str:
+    """A change of a peak as text: ``12.3 % less`` or ``4.5 % more``."""
+    return f"{percent:.1f} % less" if percent >= 0 else f"{-percent:.1f} % more"
+
+
 def _write_index(path: Path, r: dict) -> None:
     t, fm, sp, gu, cl = (r[k] for k in ("trim", "flight_modes", "short_period", "gust",
                                          "closed_loop"))
@@ -548,7 +554,7 @@ def _write_index(path: Path, r: dict) -> None:
         f"`hale({_mesh_text(r['mesh_sizes'])})`, {r['m_wake']} frozen wake rows, U dt = one "
         f"chordwise panel ({r['dt_s']:.4g} s), "
         f"{r['n_states']} states in the linear model. The 'rigid' aircraft is the same with "
-        f"every stiffness x {STIFF_FACTOR:g}.",
+        f"every stiffness x {STIFF_FACTOR:.0e}.".replace("e+0", "e"),
         "",
         "## (a) Trimmed shape",
         "",
@@ -580,9 +586,10 @@ def _write_index(path: Path, r: dict) -> None:
         lines += [f"![flexible short-period mode, animated]({FILES['short_period_animation']})",
                   ""]
     lines += [
-        "The flexible aircraft's short-period eigenvector over one period (every 45 deg of "
-        "phase): the wing bends as the aircraft pitches and heaves (seed Fig. 6); the trimmed "
-        f"shape in grey, the motion scaled so its {sp['amplitude']}.",
+        f"The flexible aircraft's short-period eigenvector over one period (every "
+        f"{sp['phase_step_deg']:g} deg of phase; the GIF in 24 frames): the wing bends as the "
+        "aircraft pitches and heaves (seed Fig. 6); the trimmed shape in grey, the motion "
+        f"scaled: {sp['amplitude']}.",
         f"s = {_s_text(sp)} 1/s, period {sp['period_s']:.2f} s, damping ratio "
         f"{sp['damping_ratio']:.3f}.",
         "",
@@ -609,10 +616,10 @@ def _write_index(path: Path, r: dict) -> None:
         "gain margin), through the critical gust on the linear model.",
         f"Kp = {cl['kp_rad_per_n_m']:.4g} rad/(N m) (critical {cl['critical_kp_rad_per_n_m']:.4g});"
         f" peak dRBM {cl['peak_rbm_open_n_m']:.2f} -> {cl['peak_rbm_closed_n_m']:.2f} N m "
-        f"({cl['rbm_reduction_percent']:.1f} % less; seed 68 %), tip deflection "
-        f"{cl['tip_deflection_reduction_percent']:.1f} % less, vertical velocity "
-        f"{cl['vertical_velocity_reduction_percent']:.1f} %, pitch rate "
-        f"{cl['pitch_rate_reduction_percent']:.1f} %; aileron up to "
+        f"({_less(cl['rbm_reduction_percent'])}; seed 68 % less), tip deflection "
+        f"{_less(cl['tip_deflection_reduction_percent'])}, vertical velocity "
+        f"{_less(cl['vertical_velocity_reduction_percent'])}, pitch rate "
+        f"{_less(cl['pitch_rate_reduction_percent'])}; aileron up to "
         f"{cl['max_aileron_deg']:.2f} deg, {cl['new_unstable_eigenvalues']} new unstable "
         "eigenvalues.",
         "",
