@@ -183,6 +183,62 @@ def test_p_law_sign_gain_and_figures(hale_gust, p_law):
     assert rows[0.5]["tip_deflection"] < op["tip_deflection"]
 
 
+def test_pitch_rate_wing_tail_balance(hale_gust, p_law):
+    """Why the RBM -> aileron law raises the peak pitch rate here (+22 %) where the seed's
+    Fig. 8 (d) shows it reduced. The gust's pitch rate is the small difference of two large
+    opposite parts (the gust inputs split by collocation point, the linear model marched in
+    numpy): the wing's lift increment ahead of the centre of mass alone pitches the nose up to
+    +0.82 deg/s (at 1.03 s), the tail's alone down to -1.00 deg/s (1.10 s); together +0.011
+    deg/s at t1 = 0.81 s (the gust's peak at the wing), -0.192 deg/s at t2 = 1.14 s (at the
+    tail) and a +0.213 deg/s rebound at 1.80 s, the open-loop peak. The ailerons do what the
+    seed says: trailing edges up they pitch the nose down (-1 deg held: -0.08 deg/s after 0.2 s)
+    and take lift off the wing, i.e. off its nose-up part; the balance tips to the tail's
+    nose-down: -0.257 deg/s at t2, the peak -0.260 deg/s at 1.17 s (the aileron part -0.064
+    deg/s at t2, by superposition). Not the near-critical 2.66 Hz mode: below 1.5 Hz the peak
+    grows too (+32 %), and the growth rises with the gain from +7 % at 0.1 k_c. The seed's text
+    describes a wing-dominated (nose-up) gust pitch rate on its 32 + 8 panel, 4-chordwise mesh;
+    on this 8 + 2 panel, 1-chordwise one the two parts nearly cancel."""
+    g, length = hale_gust
+    _, pid = p_law
+    dt = float(g.dt)
+    field = one_minus_cosine(g, INTENSITY, length)
+    w = np.asarray(jax.vmap(lambda k: _gust_at(g, field, k))(jnp.arange(N_STEPS)))
+    v = np.asarray(g.velocity_g)
+    tail = np.repeat(np.asarray(g.points_g) @ (v / np.linalg.norm(v)) < -5.0, 3)
+    a, b_g = np.asarray(g.a), np.asarray(g.b_gust)
+    b_a = np.asarray(g.b_u[:, g.input_index(A)]).ravel()
+    c_q = np.asarray(g.c[g.sensor_index(("pitch_rate",))]).ravel()
+
+    def march(wk, uk=0.0):
+        x, q = np.zeros(len(a)), [0.0]
+        for k in range(N_STEPS):
+            x = a @ x + b_g @ wk[k] + b_a * uk
+            q.append(c_q @ x)
+        return np.rad2deg(np.asarray(q))
+
+    q_all, q_wing, q_tail = march(w), march(w * ~tail), march(w * tail)
+    q_step = march(np.zeros_like(w), np.deg2rad(-1.0))  # aileron_sym -1 deg held, no gust
+    op = linear_encounter(g, field, N_STEPS, sensors=OUT)
+    cl = closed_loop_encounter(g, pid, S, A, field, N_STEPS, outputs=OUT)
+    q_op, q_cl = (np.rad2deg(np.asarray(r["pitch_rate"])) for r in (op, cl))
+    k_t2 = int(round((1.0 + length / 2 + 10.0) / float(g.u_inf) / dt))
+    print(f"pitch rate (deg/s): wing-only gust max {q_wing.max():+.4f}, tail-only min "
+          f"{q_tail.min():+.4f}, both: peak {q_all[np.argmax(np.abs(q_all))]:+.4f}; aileron "
+          f"-1 deg at 0.2 s {q_step[6]:+.4f}; open {q_op[np.argmax(np.abs(q_op))]:+.4f} at "
+          f"{dt * np.argmax(np.abs(q_op)):.2f} s, closed {q_cl[np.argmax(np.abs(q_cl))]:+.4f} at "
+          f"{dt * np.argmax(np.abs(q_cl)):.2f} s; at t2 {q_op[k_t2]:+.4f} -> {q_cl[k_t2]:+.4f}")
+    # the split is the linear model itself (round-off of the numpy march)
+    np.testing.assert_allclose(q_all, q_op, rtol=0, atol=1e-10 * np.max(np.abs(q_op)))
+    # two large opposite parts (measured +0.82 / -1.00 deg/s) and a small sum (0.21 deg/s)
+    assert q_wing.max() > 3.0 * np.max(np.abs(q_all)) and q_tail.min() < -3.0 * np.max(
+        np.abs(q_all))
+    # the ailerons' own pitching: nose down for trailing edges up (the seed's mechanism)
+    assert q_step[6] < 0.0
+    # the closed loop: a larger, nose-down peak near t2 (measured +22 %, 1.17 s vs t2 1.14 s)
+    assert 1.1 < np.max(np.abs(q_cl)) / np.max(np.abs(q_op)) < 1.4
+    assert q_cl[np.argmax(np.abs(q_cl))] < 0.0 and abs(np.argmax(np.abs(q_cl)) - k_t2) <= 3
+
+
 def test_sweep_matches_encounters(hale_gust, p_law):
     g, _ = hale_gust
     _, pid = p_law
