@@ -9,6 +9,9 @@ critical gust length 46.39 m at 0.3 m/s, peak dRBM 52.17 N m (the docstrings of 
 and test_control_gla quote 46.06 m and 54.36 N m, of an earlier model: neither asserts them);
 the RBM -> aileron_sym P loop critical at |Kp| = 4.72e-3 rad/(N m) (bisection to 1 %), 73.7 %
 less peak dRBM at half of it, 1.86 deg of aileron.
+
+The committed figures (docs/figures, ``--mesh standard``) are checked too: the index lists
+files that exist, and every figure there is in the index.
 """
 
 import json
@@ -22,6 +25,7 @@ from PIL import Image
 from jaxsharp import figures
 from jaxsharp.cli import main
 
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "figures"
 _LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")
 
 
@@ -125,3 +129,19 @@ def test_an_out_path_that_is_a_file_is_refused_before_anything_runs(tmp_path, mo
     with pytest.raises(ValueError, match="mesh must be one of small, standard"):
         figures.make_figures(tmp_path / "new", "huge")
     assert not (tmp_path / "new").exists()
+
+
+def test_committed_figures_are_indexed():
+    index = DOCS / "README.md"
+    assert index.is_file(), "docs/figures/README.md is missing: run 'jaxsharp figures'"
+    links = _links(index)
+    assert links, "the index references no figure"
+    missing = [name for name in links if not (DOCS / name).is_file()]
+    assert not missing, f"docs/figures/README.md lists missing files: {missing}"
+    on_disk = {p.name for p in DOCS.iterdir()} - {"README.md"}
+    assert on_disk == set(links), f"figures not in the index: {on_disk - set(links)}"
+    text = index.read_text()
+    assert "jaxsharp figures --mesh standard" in text
+    assert re.search(r"commit `[0-9a-f]{7,}", text), "the index names no commit"
+    total = sum((DOCS / name).stat().st_size for name in links)
+    assert total < 3_000_000, f"docs/figures holds {total / 1e6:.2f} MB (limit 3 MB)"
