@@ -320,3 +320,36 @@ def test_gust_cli(capsys, aircraft):
     assert out["gains"]["kp"] < 0.0 and out["design_reduction_percent"] > 30.0
     assert out["max_aileron_deg"] <= 10.0 and out["new_unstable_eigenvalues"] == 0
     assert len(out["history"]["loss"]) == 21
+
+
+# (peak, history) tolerances of the nonlinear thermal fly-through against the linear model, as
+# fractions of the linear peak; measured (benchmarks/gust_nonlinear.py): altitude -0.31 % and
+# 0.70 %, pitch -4.0 % and 4.1 %, root bending moment +0.62 % and 1.3 %
+THERMAL_TOLERANCES = {"altitude": (0.02, 0.03), "pitch": (0.1, 0.1),
+                      "root_bending_moment": (0.03, 0.05)}
+
+
+@pytest.mark.slow
+def test_nonlinear_thermal_fly_through(aircraft):
+    # Allen's thermal (w* 1.5 m/s, mixing layer 1500 m, the aircraft 600 m above the ground, the
+    # axis on the flight path 150 m ahead), 12 s: the nonlinear march meets the field where the
+    # aircraft is (its lattice in G follows the integrated flight path), the linear model along
+    # the reference path. Altitude, pitch and root bending moment histories against each other.
+    from jaxsharp.gust import AllenThermal
+
+    model, lin, g = aircraft
+    d = np.asarray(g.velocity_g) / np.linalg.norm(np.asarray(g.velocity_g))
+    th = AllenThermal(1.5, 1500.0, centre_g=150.0 * d + np.array([0.0, 0.0, -600.0]))
+    n = int(round(12.0 / float(g.dt)))
+    sens = ("altitude", "pitch", "root_bending_moment")
+    nl = en.nonlinear_encounter(model, lin.trim, HALE_SPEED, th, n, dt=g.dt, m_wake=M_WAKE,
+                                sensors=sens)
+    li = en.linear_encounter(g, th, n, sensors=sens)
+    for s, (peak_tol, hist_tol) in THERMAL_TOLERANCES.items():
+        pl, pn = float(en.peak(li, s)), float(en.peak(nl, s))
+        hist = float(jnp.abs(li[s] - nl[s]).max()) / pl
+        print(f"{s}: peak linear {pl:.5g}, nonlinear {pn:.5g} ({pn / pl - 1:+.2%}); history "
+              f"difference {hist:.2%} of the peak")
+        assert abs(pn / pl - 1.0) < peak_tol and hist < hist_tol, s
+    # the aircraft climbs in the thermal (measured: 5.99 m in both after 12 s)
+    assert float(li["altitude"][-1]) > 3.0 and float(nl["altitude"][-1]) > 3.0
