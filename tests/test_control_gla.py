@@ -19,12 +19,17 @@ critical factor (1.821) of its direction (6 dB simultaneous gain margin): 78.7 %
 gust (hand P 74.4 %), design 73.4 % (69.3 %), 87.7 % at 90 m, 2.58 deg, 14.0 deg/s (limits 10
 deg, 100 deg/s). Clipped Adam on the ROM (gains in critical-gain units per sensor, 25 steps,
 14.6 s) refines it to 77.9 % / design 73.9 % (its margin loop at |z| = 1.0005, within
-tune_gla's margin_tol). The 80 % goal is not reached within the 6 dB margin: the 2.66 Hz
-elastic mode still sets the gain (the P law reaches 84.7 % at 0.9 x critical). Nonlinear march
-(PIDController, root_moment_b[1] -> channel 3, 150 steps): hand P law peak dRBM 13.696 N m vs
-linear 13.941 N m (1.76 %). Thermal (Updraft 2 m/s, 60 m, 150 m ahead; altitude + pitch ->
-elevator PD): |dh| 4.37 -> 1.82 m, |dtheta| 0.49 -> 3.34 deg, 5.84 deg of elevator; one slow
-divergence at +2.97e-3 1/s with the thrust held, which a throttle loop (flight speed and
+tune_gla's margin_tol). The 80 % goal is not reached within the 6 dB margin: the elastic mode
+at the loop's phase crossing (2.80 Hz, |G| = 210.7 N m/rad against 1131 at the gust's 0.65 Hz;
+1/210.7 = 4.746e-3, the bisection's critical gain 4.739e-3) sets the gain; the P law at 0.25 /
+0.5 / 0.6 / 0.7 / 0.8 / 0.9 of it: 56.0 / 73.8 / 77.7 / 80.6 / 82.7 / 84.3 % (design 51.8 /
+68.4 / 71.5 / 73.6 / 75.6 / 77.3 %): 80 % needs a 3.1 dB margin. A notch on the mode
+(SensorFilter.notch, 2.66 Hz, pole damping 0.1-0.35) lowers the critical gain to 0.66-0.91 of
+the P law's (its phase lag moves the crossing to 1.6-2.1 Hz): 60.0-71.2 % at its 6 dB.
+Nonlinear march (PIDController, root_moment_b[1] -> channel 3, 150 steps): hand P law peak dRBM
+13.696 N m vs linear 13.941 N m (1.76 %). Thermal (Updraft 2 m/s, 60 m, 150 m ahead; altitude +
+pitch -> elevator PD): |dh| 4.37 -> 1.82 m, |dtheta| 0.49 -> 3.34 deg, 5.84 deg of elevator; one
+slow divergence at +2.97e-3 1/s with the thrust held, which a throttle loop (flight speed and
 altitude -> both propellers, 2 N/(m/s), 0.2 N/m) removes: every resolved non-neutral closed-loop
 eigenvalue then left of -0.043 1/s, |dV| 1.02 -> 0.90 m/s, |dT| 1.91 N per propeller.
 """

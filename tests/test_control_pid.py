@@ -12,6 +12,7 @@ import pytest
 from jaxsharp.control import (
     PID,
     PIDController,
+    SensorFilter,
     close_loop,
     critical_gain,
     pid_state_space,
@@ -29,7 +30,7 @@ def run(pid, ys, dt=DT, y0=None):
     """Commands of ``pid`` over measurements ``ys`` (N, n_s), initialised from ``y0``
     (default ``ys[0]``), eagerly."""
     ys = jnp.asarray(ys, jnp.float64)
-    state = pid.init(ys[0] if y0 is None else jnp.asarray(y0, jnp.float64))
+    state = pid.init(ys[0] if y0 is None else jnp.asarray(y0, jnp.float64), dt=dt)
     us = []
     for y in ys:
         u, state = pid.step(y, state, jnp.asarray(dt))
@@ -201,11 +202,13 @@ def _outputs(rng, n_controls=3):
                           r())
 
 
-@pytest.mark.parametrize("lag", [0.0, 0.08])
-def test_pid_controller_matches_array_pid(lag):
+@pytest.mark.parametrize("lag, filtered", [(0.0, False), (0.08, False), (0.08, True)])
+def test_pid_controller_matches_array_pid(lag, filtered):
     rng = np.random.default_rng(5)
+    f = SensorFilter.notch([1.5, 3.0, 2.0], 0.05, 0.5, n=3) if filtered else None
     pid = PID(rng.standard_normal((2, 3)), rng.standard_normal((2, 3)),
-              0.01 * rng.standard_normal((2, 3)), Tf=0.03, u_max=2.0, rate_max=30.0)
+              0.01 * rng.standard_normal((2, 3)), Tf=0.03, u_max=2.0, rate_max=30.0,
+              sensor_filter=f)
     ctrl = PIDController(pid, [("root_moment_b", (1,)), ("w_a", 1), "tip_deflection"],
                          [0, ((1, 1.0), (2, -1.0))], DT, lag=lag)
     outs = [_outputs(rng) for _ in range(6)]
@@ -389,3 +392,145 @@ def test_vmap_over_gusts_equals_loop(plant, gusts):
     looped = jnp.stack([peak(3.0 * w) for w in gusts])
     assert float(jnp.max(jnp.abs(looped[0] - looped[1]))) > 1e-3
     np.testing.assert_allclose(batched, looped, rtol=1e-12, atol=1e-13)
+
+
+# ------------------------------------------------------------------------------------------------
+# Sensor filter (second-order sections by Tustin with prewarping)
+# ------------------------------------------------------------------------------------------------
+
+
+def _prototype(f: SensorFilter, w_rad_s):
+    """The continuous prototype H_j(i w) (F, n) from the coefficients (numpy)."""
+    s_ = 1j * np.asarray(w_rad_s)[:, None]
+    num, den = np.asarray(f.num), np.asarray(f.den)
+    return ((num[:, 0] * s_ ** 2 + num[:, 1] * s_ + num[:, 2])
+            / (den[:, 0] * s_ ** 2 + den[:, 1] * s_ + den[:, 2]))
+
+
+FILTERS = {
+    "notch": SensorFilter.notch(2.66, 0.05, 0.5),
+    "lead_lag": SensorFilter.lead_lag(1.0, 4.0),
+    "low_pass": SensorFilter.low_pass(3.0),
+}
+
+
+@pytest.mark.parametrize("name", list(FILTERS))
+def test_sensor_filter_frequency_response_analytic(name):
+    """The discrete section's response: its coefficients' polynomial ratio, its state-space
+    matrices C (zI - A)^-1 B + D, and the prototype at the warped frequency k tan(w dt / 2)
+    agree to round-off; at the prewarp frequency the prototype's value itself (closed forms:
+    the notch's depth zeta_z / zeta_p, the lead-lag's phase atan(w/w_z) - atan(w/w_p) at
+    sqrt(w_z w_p), the Butterworth's -i/sqrt(2) at its corner); unit DC gain."""
+    dt = 1.0 / 30.0
+    f = FILTERS[name]
+    freqs = np.linspace(0.0, 0.49 / dt, 97)
+    h = np.asarray(f.frequency_response(freqs, dt))[:, 0]
+    A, B, C, D = (np.asarray(m) for m in f.matrices(dt))
+    h_ss = np.array([(C @ np.linalg.solve(np.exp(2j * np.pi * fr * dt) * np.eye(2) - A, B)
+                      + D)[0, 0] for fr in freqs])
+    wp = float(f.prewarp_rad_s[0])
+    k = wp / np.tan(0.5 * wp * dt)
+    h_warp = _prototype(f, k * np.tan(np.pi * freqs * dt))[:, 0]
+    np.testing.assert_allclose(h_ss, h, rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(h_warp, h, rtol=1e-12, atol=1e-13)
+    at = complex(np.asarray(f.frequency_response(wp / (2 * np.pi), dt))[0, 0])
+    want = {"notch": 0.05 / 0.5,  # real at the centre: the depth zeta_z / zeta_p
+            "lead_lag": 2.0 * np.exp(1j * (np.arctan(2.0) - np.arctan(0.5))),  # |H| sqrt(4/1)
+            "low_pass": -1j / np.sqrt(2.0)}[name]  # 1 / (2 i zeta)
+    assert abs(at - want) < 1e-12 * abs(want)
+    assert abs(h[0] - 1.0) < 1e-13 and abs(float(f.dc_gain()[0]) - 1.0) < 1e-15
+
+
+def test_sensor_filter_step_matches_lfilter_and_starts_steady():
+    """step() (the state-space form) against scipy's direct-form lfilter of the same (b, a),
+    per channel; from init(u0) a constant input gives dc_gain u0 at once."""
+    from scipy.signal import lfilter
+
+    dt = 0.02
+    f = SensorFilter(np.stack([np.asarray(FILTERS[n].num[0]) for n in FILTERS]),
+                     np.stack([np.asarray(FILTERS[n].den[0]) for n in FILTERS]),
+                     [float(FILTERS[n].prewarp_rad_s[0]) for n in FILTERS])
+    assert f.n_channels == 3
+    u = np.random.default_rng(8).standard_normal((80, 3))
+    state, ys = jnp.zeros((3, 2)), []
+    step = eqx.filter_jit(SensorFilter.step)  # jitted against the plain step below
+    for uk in u:
+        y, state = step(f, uk, state, dt)
+        ys.append(y)
+    b, a = (np.asarray(m) for m in f.coefficients(dt))
+    ref = np.stack([lfilter(b[j], a[j], u[:, j]) for j in range(3)], 1)
+    np.testing.assert_allclose(np.stack(ys), ref, rtol=1e-11, atol=1e-12)
+    y_plain, _ = f.step(u[0], jnp.ones((3, 2)), dt)
+    np.testing.assert_allclose(step(f, u[0], jnp.ones((3, 2)), dt)[0], y_plain, rtol=1e-14)
+    u0 = jnp.array([0.7, -1.3, 2.0])
+    state = f.init(u0, dt)
+    for _ in range(5):
+        y, state = f.step(u0, state, dt)
+        np.testing.assert_allclose(y, u0, rtol=1e-13)
+    with pytest.raises(ValueError, match=r"den\[:, 2\]"):
+        SensorFilter([1.0, 0.0, 1.0], [1.0, 1.0, 0.0])
+    with pytest.raises(ValueError, match="sensor_filter must be a SensorFilter of 2 channels"):
+        PID(np.ones((1, 2)), sensor_filter=SensorFilter.notch(1.0, 0.1, 0.5))
+    with pytest.raises(ValueError, match="needs dt"):
+        PID(1.0, sensor_filter=SensorFilter.notch(1.0, 0.1, 0.5)).init(jnp.zeros(1))
+
+
+@pytest.fixture(scope="module")
+def filtered_pid(mimo_pid):
+    return eqx.tree_at(lambda p: p.sensor_filter, mimo_pid,
+                       SensorFilter(np.stack([np.asarray(FILTERS["notch"].num[0]),
+                                              np.asarray(FILTERS["lead_lag"].num[0])]),
+                                    np.stack([np.asarray(FILTERS["notch"].den[0]),
+                                              np.asarray(FILTERS["lead_lag"].den[0])]),
+                                    [float(FILTERS["notch"].prewarp_rad_s[0]),
+                                     float(FILTERS["lead_lag"].prewarp_rad_s[0])]),
+                       is_leaf=lambda x: x is None)
+
+
+def test_pid_with_sensor_filter_lti_and_closed_loop(plant, filtered_pid, gusts):
+    """The filtered PID's LTI (filter states last) equals its step; close_loop's descriptor
+    system equals the limited march with no limits active (the filter in both)."""
+    pid = filtered_pid
+    lti = pid_state_space(pid, DT)
+    assert lti.states.names[-4:] == ("pid.sensor_filter[0,0]", "pid.sensor_filter[0,1]",
+                                     "pid.sensor_filter[1,0]", "pid.sensor_filter[1,1]")
+    ys = np.random.default_rng(9).standard_normal((30, 2))
+    f = pid.sensor_filter
+    x0 = jnp.concatenate([jnp.zeros(2), -f.dc_gain() * ys[0], jnp.zeros(2),
+                          f.init(ys[0], DT).reshape(-1)])
+    u = run(pid, ys)
+    assert np.max(np.abs(u - run(eqx.tree_at(lambda p: p.sensor_filter, pid, None), ys))) > 1e-2
+    np.testing.assert_allclose(lti.simulate(x0, ys).y, u, rtol=1e-12, atol=1e-13)
+    cl = close_loop(plant, pid, SENSORS, ACTUATORS)
+    sim = simulate_closed_loop(plant, pid, SENSORS, ACTUATORS, gusts[0])
+    y0 = plant.D[np.array([0, 2])][:, 1:2] @ gusts[0, 0]
+    xc0 = jnp.concatenate([jnp.zeros(8), -f.dc_gain() * y0, jnp.zeros(2),
+                           f.init(y0, DT).reshape(-1)])
+    out = cl.simulate(xc0, gusts[0]).y
+    ref = jnp.concatenate([sim.y, sim.u], axis=1)
+    np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-12 * float(jnp.max(jnp.abs(ref))))
+
+
+def test_sensor_filter_gradient_vs_finite_differences(plant, gusts):
+    """d(peak loss)/d(notch frequency, depth) through the jitted limited march, against
+    central differences; a new filter frequency reuses the compiled program."""
+    def pid_of(theta):
+        f = SensorFilter.notch(theta[0], theta[1], 0.5, n=2)
+        return eqx.tree_at(lambda p: p.sensor_filter, _limited(KP), f,
+                           is_leaf=lambda x: x is None)
+
+    def loss(theta):
+        r = simulate_closed_loop(plant, pid_of(theta), SENSORS, ACTUATORS, 3.0 * gusts[0])
+        m = r.y[:, 0] ** 2
+        return jnp.max(m) + jnp.log(jnp.sum(jnp.exp(50.0 * (m - jnp.max(m))))) / 50.0
+
+    theta = jnp.array([2.0, 0.1])
+    grad = np.asarray(jax.grad(loss)(theta))
+    n0 = eqx.debug.get_num_traces(simulate_closed_loop.jitted)
+    fd = []
+    for i, h in enumerate((1e-5, 1e-6)):
+        e = jnp.zeros(2).at[i].set(h)
+        fd.append((float(loss(theta + e)) - float(loss(theta - e))) / (2 * h))
+    assert eqx.debug.get_num_traces(simulate_closed_loop.jitted) == n0
+    assert np.all(np.abs(grad) > 1e-4)
+    np.testing.assert_allclose(grad, fd, rtol=1e-6)

@@ -3,7 +3,9 @@ modules with their gains as leaves and their own state in the march's carry. A d
 :class:`PID` (derivative filter, saturation and rate limits, anti-windup) runs in the march through
 :class:`PIDController`, and around a linear plant through :func:`close_loop` (the closed-loop
 descriptor system; eigenvalues by :func:`jaxsharp.linear.eigen`), :func:`critical_gain` and
-:func:`simulate_closed_loop` (limited, differentiable with respect to the gains)."""
+:func:`simulate_closed_loop` (limited, differentiable with respect to the gains). A
+:class:`SensorFilter` (notch, lead-lag, low-pass sections) filters a PID's measurements in all of
+them."""
 
 from ._closed_loop import ClosedLoopResponse as ClosedLoopResponse
 from ._closed_loop import close_loop as close_loop
@@ -12,6 +14,7 @@ from ._closed_loop import pid_state_space as pid_state_space
 from ._closed_loop import simulate_closed_loop as simulate_closed_loop
 from ._controller import AbstractController as AbstractController
 from ._controller import Proportional as Proportional
+from ._filter import SensorFilter as SensorFilter
 from ._gla import ClosedLoopPeaks as ClosedLoopPeaks
 from ._gla import LoopStability as LoopStability
 from ._gla import closed_loop_encounter as closed_loop_encounter

@@ -68,7 +68,18 @@ def _pid_matrices(pid: PID, dt, structure):
              + [f"pid.error_prev[{j}]" for j in range(n_s)]
              + [f"pid.derivative[{i}]" for i in range(n_a)])
     keep = np.nonzero(np.concatenate(structure))[0]
-    return A[keep][:, keep], B[keep], C[:, keep], D, tuple(names[i] for i in keep)
+    A, B, C, names = A[keep][:, keep], B[keep], C[:, keep], tuple(names[i] for i in keep)
+    if pid.sensor_filter is None:
+        return A, B, C, D, names
+    # the sensor filter in series before the law: y -> F -> PID, states [pid, filter]
+    Af, Bf, Cf, Df = pid.sensor_filter.matrices(dt)
+    nf = Af.shape[0]
+    A = jnp.block([[A, B @ Cf], [jnp.zeros((nf, A.shape[0])), Af]])
+    B = jnp.concatenate([B @ Df, Bf])
+    C = jnp.concatenate([C, D @ Cf], axis=1)
+    names = names + tuple(f"pid.sensor_filter[{j},{i}]" for j in range(nf // 2)
+                          for i in range(2))
+    return A, B, C, D @ Df, names
 
 
 def _layout(names):
@@ -83,7 +94,9 @@ def pid_state_space(pid: PID, dt) -> DescriptorStateSpace:
     States (after the previous step), only those needed when the gains are concrete:
     ``pid.integral[i]`` (a nonzero ``Ki`` row), ``pid.error_prev[j]`` (a nonzero ``Kd``
     column), ``pid.derivative[i]`` (``Tf > 0`` and a nonzero ``Kd`` row). To start as
-    ``pid.init(y0)``: integral and derivative 0, ``error_prev = -y0``. Inputs
+    ``pid.init(y0)``: integral and derivative 0, ``error_prev = -y0``. With a sensor filter,
+    its states ``pid.sensor_filter[j,i]`` last (:meth:`SensorFilter.matrices`; start them at
+    ``SensorFilter.init(y0, dt)``, ``error_prev`` at ``-dc_gain y0``). Inputs
     ``pid.measurement[j]``, outputs ``pid.command[i]``.
     """
     dt = jnp.asarray(dt, jnp.float64)
@@ -279,7 +292,7 @@ def _march(plant, pid, lag, w, x0, s, a, iw):
         x_next = jsl.lu_solve(lu, plant.A @ x + Ba @ p + Bw @ wk)
         return (x_next, ps, p), (x_next, y, p)
 
-    carry0 = (x0, pid.init(Cs @ x0 + Dsw @ w[0]), jnp.zeros(pid.n_actuators))
+    carry0 = (x0, pid.init(Cs @ x0 + Dsw @ w[0], dt=dt), jnp.zeros(pid.n_actuators))
     _, (xs, ys, us) = jax.lax.scan(body, carry0, w)
     ts = dt * jnp.arange(w.shape[0] + 1)
     return ClosedLoopResponse(ts, jnp.concatenate([x0[None], xs]), ys, us)

@@ -71,7 +71,7 @@ def _march(g: LinearGustModel, pid: PID, s, a, o, field, n_steps: int):
         return (x_next, ps), (c_o @ x_next + d_oa @ u, u)
 
     x0 = jnp.zeros(g.n_states)
-    _, (ys, us) = jax.lax.scan(body, (x0, pid.init(c_s @ x0)), jnp.arange(n_steps))
+    _, (ys, us) = jax.lax.scan(body, (x0, pid.init(c_s @ x0, dt=g.dt)), jnp.arange(n_steps))
     return jnp.concatenate([(c_o @ x0)[None], ys]), us
 
 
@@ -185,8 +185,9 @@ def closed_loop_matrix(g: LinearGustModel, pid: PID, sensors: Sequence[str],
     docstring's timing), states ``[x, pid states]`` as
     :func:`~jaxsharp.control.pid_state_space`'s (integral, previous error, filtered
     derivative; only those the concrete gains need, all of them for traced gains, or the
-    ``structure`` given: three boolean arrays (n_a,), (n_s,), (n_a,)). Traceable and
-    differentiable in the gains."""
+    ``structure`` given: three boolean arrays (n_a,), (n_s,), (n_a,); then the sensor filter's
+    two per sensor, when the PID has one). Traceable and differentiable in the gains (and the
+    filter's coefficients)."""
     s, a, _ = _loop(g, pid, sensors, actuators, (), "closed_loop_matrix")
     structure = _structure(pid) if structure is None else structure
     return _matrix(g, pid, s, a, tuple(np.asarray(m, bool) for m in structure))

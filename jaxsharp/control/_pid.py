@@ -19,6 +19,10 @@ limit. Anti-windup: back-calculation, the integrator gets ``dt Kt (u_k - v_k)`` 
 (``Kt`` (n_a,) 1/s; 0 = none), and/or (static ``clamp=True``) conditional integration: an
 actuator's integrator increment is dropped when its command is limited and the increment pushes
 further into the limit (a hard switch, also with ``smooth=True``).
+
+Sensor filter (optional, ``sensor_filter=``): a :class:`~jaxsharp.control.SensorFilter` on the
+measurement vector, ``e_k = r - F(y)_k`` (e.g. a notch on a structural mode); its state starts
+at the steady state of the initial measurement (:meth:`PID.init`).
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from jaxtyping import Array, Float
 
 from ..coupled import CoupledOutputs, Inputs
 from ._controller import AbstractController
+from ._filter import SensorFilter
 
 __all__ = ["PID", "PIDState", "PIDController", "PIDControllerState"]
 
@@ -69,12 +74,14 @@ def _sat(v, v_max, smooth: bool):
 class PIDState(eqx.Module):
     """State of a :class:`PID` after step ``k``: ``integral`` (n_a,) ``Ki dt sum e`` plus the
     back-calculation (command units); ``error_prev`` (n_s,) ``e_k``; ``derivative`` (n_a,) the
-    filtered derivative term ``d_k``; ``command`` (n_a,) the limited command ``u_k``."""
+    filtered derivative term ``d_k``; ``command`` (n_a,) the limited command ``u_k``;
+    ``sensor_filter`` (n_s, 2) the sensor filter's state (None without a filter)."""
 
     integral: Float[Array, " n_a"]
     error_prev: Float[Array, " n_s"]
     derivative: Float[Array, " n_a"]
     command: Float[Array, " n_a"]
+    sensor_filter: Float[Array, "n_s 2"] | None = None
 
 
 class PID(eqx.Module):
@@ -84,12 +91,15 @@ class PID(eqx.Module):
     and second, ``Kd`` (n_a, n_s) per unit error rate (error unit times s); ``Tf`` (n_a,) s
     derivative filter time constant (0 = unfiltered); ``setpoint`` (n_s,) ``r`` (default 0:
     regulate deviations); ``u_max`` (n_a,) saturation and ``rate_max`` (n_a,) rate limit (per
-    s; ``inf`` = none); ``Kt`` (n_a,) 1/s back-calculation gain (0 = none). A scalar argument
+    s; ``inf`` = none); ``Kt`` (n_a,) 1/s back-calculation gain (0 = none); ``sensor_filter``
+    a :class:`~jaxsharp.control.SensorFilter` of ``n_s`` channels on the measurements (None:
+    none; its coefficients are leaves too). A scalar argument
     fills its whole shape (a scalar ``Kp`` alone is a SISO PID: ``(1, 1)``); the shape comes
     from the first 2-D gain. Static: ``smooth`` (tanh limits, differentiable), ``clamp``
     (conditional integration).
 
-    Pure functions: ``init(y0) -> PIDState``, ``step(y, state, dt) -> (u, state)``.
+    Pure functions: ``init(y0[, u0, dt]) -> PIDState``, ``step(y, state, dt) -> (u,
+    state)``.
     """
 
     Kp: Float[Array, "n_a n_s"]
@@ -100,11 +110,13 @@ class PID(eqx.Module):
     u_max: Float[Array, " n_a"]
     rate_max: Float[Array, " n_a"]
     Kt: Float[Array, " n_a"]
+    sensor_filter: SensorFilter | None
     smooth: bool = eqx.field(static=True)
     clamp: bool = eqx.field(static=True)
 
     def __init__(self, Kp, Ki=0.0, Kd=0.0, *, Tf=0.0, setpoint=0.0, u_max=jnp.inf,
-                 rate_max=jnp.inf, Kt=0.0, smooth: bool = False, clamp: bool = False):
+                 rate_max=jnp.inf, Kt=0.0, sensor_filter: SensorFilter | None = None,
+                 smooth: bool = False, clamp: bool = False):
         gains = [_f64(k) for k in (Kp, Ki, Kd)]
         shape = next((k.shape for k in gains if k.ndim == 2), (1, 1))
         self.Kp, self.Ki, self.Kd = (_fill(k, shape) for k in gains)
@@ -114,6 +126,7 @@ class PID(eqx.Module):
         self.u_max = _fill(u_max, (n_a,))
         self.rate_max = _fill(rate_max, (n_a,))
         self.Kt = _fill(Kt, (n_a,))
+        self.sensor_filter = sensor_filter
         self.smooth = bool(smooth)
         self.clamp = bool(clamp)
 
@@ -140,6 +153,11 @@ class PID(eqx.Module):
             val = _concrete(getattr(self, name))
             if val is not None and not np.all(ok(val)):
                 raise ValueError(f"PID.{name} must be {what}, got {val.tolist()}.")
+        f = self.sensor_filter
+        if f is not None and (not isinstance(f, SensorFilter) or f.n_channels != n_s):
+            got = f.n_channels if isinstance(f, SensorFilter) else type(f).__name__
+            raise ValueError(f"PID.sensor_filter must be a SensorFilter of {n_s} channels (one "
+                             f"per sensor), got {got}.")
 
     @property
     def n_sensors(self) -> int:
@@ -149,18 +167,25 @@ class PID(eqx.Module):
     def n_actuators(self) -> int:
         return self.Kp.shape[0]
 
-    def init(self, y0: Float[Array, " n_s"], u0: Float[Array, " n_a"] | None = None
-             ) -> PIDState:
+    def init(self, y0: Float[Array, " n_s"], u0: Float[Array, " n_a"] | None = None,
+             dt=None) -> PIDState:
         """The state before the first step: zero integral and derivative, ``error_prev`` the
-        initial error ``r - y0`` (no false derivative step), ``command`` ``u0`` (the command
-        the rate limit starts from; default 0)."""
+        initial error ``r - F(y0)`` (no false derivative step), ``command`` ``u0`` (the command
+        the rate limit starts from; default 0), the sensor filter at its steady state for
+        ``y0`` (then ``F(y0) = dc_gain y0``; ``dt`` (s), the sampling step, is needed for it)."""
         y0 = jnp.asarray(y0, jnp.float64)
         if y0.shape != (self.n_sensors,):
             raise ValueError(f"PID.init: y0 must have shape ({self.n_sensors},), got "
                              f"{y0.shape}.")
         zero = jnp.zeros(self.n_actuators)
         u0 = zero if u0 is None else jnp.broadcast_to(_f64(u0), zero.shape)
-        return PIDState(zero, self.setpoint - y0, zero, u0)
+        f = self.sensor_filter
+        if f is None:
+            return PIDState(zero, self.setpoint - y0, zero, u0)
+        if dt is None:
+            raise ValueError("PID.init: a PID with a sensor_filter needs dt (s) to start the "
+                             "filter at its steady state.")
+        return PIDState(zero, self.setpoint - f.dc_gain() * y0, zero, u0, f.init(y0, dt))
 
     def limit(self, v: Float[Array, " n_a"], u_prev: Float[Array, " n_a"], dt
               ) -> Float[Array, " n_a"]:
@@ -176,6 +201,9 @@ class PID(eqx.Module):
         y = jnp.asarray(y, jnp.float64)
         if y.shape != (self.n_sensors,):
             raise ValueError(f"PID.step: y must have shape ({self.n_sensors},), got {y.shape}.")
+        f_state = state.sensor_filter
+        if self.sensor_filter is not None:
+            y, f_state = self.sensor_filter.step(y, f_state, dt)
         e = self.setpoint - y
         d_integral = dt * (self.Ki @ e)
         integral = state.integral + d_integral
@@ -190,7 +218,7 @@ class PID(eqx.Module):
             v = proportional + integral + derivative
             u = self.limit(v, state.command, dt)
         integral = integral + dt * self.Kt * (u - v)
-        return u, PIDState(integral, e, derivative, u)
+        return u, PIDState(integral, e, derivative, u, f_state)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -314,7 +342,8 @@ class PIDController(AbstractController):
     def init(self, outputs0: CoupledOutputs) -> PIDControllerState:
         y0 = self.measure(outputs0)
         ref = jnp.zeros_like(y0) if self.absolute else y0
-        return PIDControllerState(self.pid.init(y0 - ref), ref, jnp.zeros(self.pid.n_actuators))
+        return PIDControllerState(self.pid.init(y0 - ref, dt=self.dt), ref,
+                                  jnp.zeros(self.pid.n_actuators))
 
     def __call__(self, t, outputs: CoupledOutputs, cstate: PIDControllerState):
         u, pstate = self.pid.step(self.measure(outputs) - cstate.reference, cstate.pid, self.dt)
