@@ -10,7 +10,10 @@ inputs, balanced truncation; their times are reported but are not the subject). 
 :func:`jaxsharp.control.gla_loss` of a P law on the root bending moment -> symmetric ailerons,
 over ``--lengths`` 1-cos gusts of 10-120 m, ``--steps`` steps each, on the full linear model
 and on its balanced truncation (the model :func:`~jaxsharp.control.tune_gla` is meant to tune
-on). Each row: compile (first call minus a steady call), median steady wall time of
+on), and of the MIMO law of tests/test_control_gla.py (root bending moment and tip deflection
+-> symmetric ailerons, a filtered RBM derivative, at half its simultaneous critical factor;
+gradient with respect to Kp and Kd) on the same models. Each row: compile (first call minus a
+steady call), median steady wall time of
 ``--repeats`` calls, and the compiled program's temporary memory (XLA's memory analysis; the
 march keeps every step's state for the reverse pass). ``grad / loss`` is the ratio of the
 steady times, measured in the same run. Targets (issue 12): gradient <= 5x the loss; a whole
@@ -87,23 +90,54 @@ def main(argv=None) -> int:
         lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
     pid = PID(-0.25 * lo, Tf=0.1)
 
+    # the MIMO law (tests/test_control_gla.py's mimo_law): gains per sensor in units of the P
+    # law's critical gain times the RBM / sensor open-loop peak ratio at the critical gust
+    from jaxsharp.encounter import linear_encounter, one_minus_cosine
+    s2 = ("root_bending_moment", "tip_deflection")
+    op = linear_encounter(g, one_minus_cosine(g, intensity, 46.06), 200, sensors=s2)
+    pk = np.array([float(jnp.max(jnp.abs(op[name]))) for name in s2])
+    unit = lo * pk[0] / pk
+    base = PID((np.array([-1.0, -0.5]) * unit)[None], 0.0,
+               (0.1 * np.array([1.0, 0.0]) * unit)[None], Tf=0.4)
+
+    def scaled(c):
+        return eqx.tree_at(lambda q: (q.Kp, q.Kd), base, (c * base.Kp, c * base.Kd))
+
+    c_lo, c_hi = 0.2, 6.0
+    while c_hi / c_lo > 1.001:
+        mid = float(np.sqrt(c_lo * c_hi))
+        c_lo, c_hi = ((c_lo, mid) if closed_loop_stability(g, scaled(mid), s2, A).new_unstable
+                      else (mid, c_hi))
+    mimo = scaled(0.5 * c_lo)
+    laws = (("P", pid, S, ("Kp",)), ("MIMO", mimo, s2, ("Kp", "Kd")))
+
     head = (f"{'row':<34}{'compile s':>10}{'steady s':>10}{'temp MB':>9}{'grad/loss':>10}")
     print(head)
     print("-" * len(head))
-    for name, model_ in (("full", g), ("ROM", rom)):
-        loss = gla_loss(model_, pid, S, A, lengths, intensity, args.steps, params=("Kp",))
-        value = eqx.filter_jit(lambda lo_, p_: lo_(p_)[0])
-        grad = eqx.filter_jit(lambda lo_, p_: eqx.filter_grad(lambda q: lo_(q)[0])(p_).Kp)
-        c_v, t_v = _timed(lambda: value(loss, pid), args.repeats)  # noqa: B023
-        c_g, t_g = _timed(lambda: grad(loss, pid), args.repeats)  # noqa: B023
-        m_v = _temp_mb(jax.jit(lambda lo_, k: lo_(eqx.tree_at(lambda p_: p_.Kp, pid, k))[0]),
-                       loss, pid.Kp)
-        m_g = _temp_mb(jax.jit(jax.grad(
-            lambda k, lo_: lo_(eqx.tree_at(lambda p_: p_.Kp, pid, k))[0])), pid.Kp, loss)
-        print(f"{'loss, ' + name + f' ({model_.n_states} states)':<34}{c_v:>10.1f}{t_v:>10.3f}"
-              f"{m_v:>9.1f}{'':>10}")
-        print(f"{'gradient, ' + name:<34}{c_g:>10.1f}{t_g:>10.3f}{m_g:>9.1f}"
-              f"{t_g / t_v:>9.2f}x", flush=True)
+    for law, pid_, sens, params in laws:
+        for name, model_ in (("full", g), ("ROM", rom)):
+            loss = gla_loss(model_, pid_, sens, A, lengths, intensity, args.steps,
+                            params=params)
+
+            def grads(lo_, p_, params=params):
+                d = eqx.filter_grad(lambda q: lo_(q)[0])(p_)
+                return tuple(getattr(d, k) for k in params)
+
+            def of(gains, lo_, pid_=pid_, params=params):
+                return lo_(eqx.tree_at(lambda p_: tuple(getattr(p_, k) for k in params), pid_,
+                                       gains))[0]
+
+            value = eqx.filter_jit(lambda lo_, p_: lo_(p_)[0])
+            grad = eqx.filter_jit(grads)
+            c_v, t_v = _timed(lambda: value(loss, pid_), args.repeats)  # noqa: B023
+            c_g, t_g = _timed(lambda: grad(loss, pid_), args.repeats)  # noqa: B023
+            gains = tuple(getattr(pid_, k) for k in params)
+            m_v = _temp_mb(jax.jit(of), gains, loss)
+            m_g = _temp_mb(jax.jit(jax.grad(of)), gains, loss)
+            row = f"{law} loss, {name} ({model_.n_states} states)"
+            print(f"{row:<34}{c_v:>10.1f}{t_v:>10.3f}{m_v:>9.1f}{'':>10}")
+            print(f"{law + ' gradient, ' + name:<34}{c_g:>10.1f}{t_g:>10.3f}{m_g:>9.1f}"
+                  f"{t_g / t_v:>9.2f}x", flush=True)
 
     t0 = time.perf_counter()
     res = tune_gla(rom, pid, S, A, lengths, intensity, args.steps, params=("Kp",),
