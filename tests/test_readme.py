@@ -7,6 +7,10 @@ namespace, stdout captured); its printed short-period eigenvalue, peak root bend
 gradient equal the README's numbers to the digits the README prints, and the gradient agrees
 with a central difference of the example's own ``peak_rbm`` to the README's 1e-6 (12 min on
 the 2-core machine with an empty compilation cache, nearly all compiling).
+
+Measured at c4f30dd (-n0, the persistent cache partly warm, load 8-10: 1172 s wall, 494 s CPU):
+printed (-2.0282824-1.5283338j) 126.887927 -21739.623; central difference (h = 1e-6)
+-21739.63, 1.6e-7 relative.
 """
 
 import ast
