@@ -8,6 +8,17 @@ import time
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # OpenBLAS threads spin while waiting and stall small LU factorizations on a busy 2-core machine
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# Every program of the test run (the library's too, and those of the notebooks and CLI processes
+# it starts: they inherit XLA_FLAGS, so they share the persistent cache) compiles at XLA's
+# cheapest level, tests/helpers.CHEAP_COMPILE as flags. Measured side by side on
+# test_coupled_dynamics, test_encounter and test_control_gla (-n0, cache off, both at once): 650
+# -> 506 CPU s (-22 %); long marches run up to 2x slower, compilation, most of the suite, is
+# cheaper. The same checks and tolerances. JAXSHARP_TEST_XLA_OPT=default keeps XLA's default.
+_flags = os.environ.get("XLA_FLAGS", "")
+if (os.environ.get("JAXSHARP_TEST_XLA_OPT", "cheap") != "default"
+        and "xla_backend_optimization_level" not in _flags):
+    os.environ["XLA_FLAGS"] = (_flags + " --xla_backend_optimization_level=0"
+                               " --xla_llvm_disable_expensive_passes=true").strip()
 
 import jax  # noqa: E402
 
@@ -24,7 +35,8 @@ import jaxsharp  # noqa: E402,F401
 # dry run with larger meshes two workers died when more ran together). The groups are balanced
 # by their compile time, and files sharing a compiled program (through the persistent cache)
 # sit in the same group so that the second one finds it: the small hale's linearization
-# (test_linear_aircraft, test_encounter, notebooks 04-06), and test_design's trim gradients,
+# (test_linear_aircraft, test_encounter, test_figures' `jaxsharp figures --mesh small`: 88 s in a
+# process of its own, 10 s with them in memory, notebooks 04-06), and test_design's trim gradients,
 # divergence matrices and optimiser before notebook 07, which compiles the same programs.
 # Across the groups, through the persistent cache, a file runs early in heavy-2 when a notebook
 # repeats its programs: test_coupled_aircraft's march (notebook 03), test_linear_coupled's
@@ -33,7 +45,8 @@ import jaxsharp  # noqa: E402,F401
 # has cached by then).
 _HEAVY = {
     "test_notebooks.py": "heavy-1", "test_linear_aircraft.py": "heavy-1",
-    "test_encounter.py": "heavy-1", "test_design.py": "heavy-1", "test_control_gla.py": "heavy-2",
+    "test_encounter.py": "heavy-1", "test_figures.py": "heavy-1", "test_design.py": "heavy-1",
+    "test_control_gla.py": "heavy-2",
     "test_linear_coupled.py": "heavy-2", "test_coupled_dynamics.py": "heavy-2",
     "test_coupled_aircraft.py": "heavy-2", "test_system.py": "heavy-2",
     # one compiled linearization of the 4-element Patil wing (gust inputs, element loads)
@@ -46,8 +59,8 @@ def pytest_collection_modifyitems(config, items):
         name = item.path.name
         item.add_marker(pytest.mark.xdist_group(_HEAVY.get(name, name)))
     # within a group the cache-sharing files first, the notebooks (which repeat them) last
-    order = {"test_linear_aircraft.py": 0, "test_encounter.py": 1, "test_design.py": 2,
-             "test_notebooks.py": 4,
+    order = {"test_linear_aircraft.py": 0, "test_encounter.py": 1, "test_figures.py": 1.5,
+             "test_design.py": 2, "test_notebooks.py": 4,
              "test_coupled_aircraft.py": 0, "test_linear_coupled.py": 1,
              "test_control_gla.py": 2, "test_coupled_dynamics.py": 3, "test_system.py": 3}
     # notebook 07 first among the notebooks, straight after test_design: its trim gradient (jacfwd
@@ -63,8 +76,8 @@ def pytest_collection_modifyitems(config, items):
 # kept in memory for it, so it neither traces them again nor reads them back from the
 # persistent cache; test_notebooks, which runs after the first three in heavy-1, and
 # test_linear_system, after test_linear_gust, release them
-_KEEP_FOR_NEXT = {"test_linear_aircraft.py", "test_encounter.py", "test_design.py",
-                  "test_linear_gust.py"}
+_KEEP_FOR_NEXT = {"test_linear_aircraft.py", "test_encounter.py", "test_figures.py",
+                  "test_design.py", "test_linear_gust.py"}
 
 
 @pytest.fixture(autouse=True, scope="module")
