@@ -1,29 +1,19 @@
 """UVLM benchmark: Biot-Savart throughput (JAX vs NumPy, same kernel), unsteady step time of the
 test aircraft's lattice (wing 4x32, tail 4x8, fin 4x4, wake 100 rows) with prescribed and free
 wake, compile times of the steady solve (and its jvp / vjp) on the HALE test aircraft's coupled
-lattice (2 chordwise panels) and peak memory; and first the reverse-mode table (issue 16):
-forward solve, jax.grad and jvp of CL of an AR-8 flat wing (8 x 32 panels, horseshoe wake,
-alpha 5 deg) and of one unsteady step, on the lean reverse path and on the plain one beside it
-(see :func:`reverse_table`).
+lattice (2 chordwise panels) and peak memory. Run: .venv/bin/python benchmarks/uvlm.py"""
 
-Run: .venv/bin/python benchmarks/uvlm.py [--reverse] [--repeats 7]"""
-
-import argparse
-import contextlib
-import os
 import resource
 import statistics
 import time
 
-os.environ.setdefault("JAXSHARP_COMPILATION_CACHE", "0")  # compile times measured, not read
+import jax
+import jax.numpy as jnp
+import numpy as np
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-
-import jaxsharp  # noqa: F401, E402  (x64)
-from jaxsharp import uvlm  # noqa: E402
-from jaxsharp.uvlm import _influence  # noqa: E402
+import jaxsharp  # noqa: F401  (x64)
+from jaxsharp import uvlm
+from jaxsharp.uvlm import _influence
 
 
 def timed(fn, *args, repeat=5):
@@ -79,128 +69,7 @@ def aircraft_lattice():
     return (wing, tail, fin)
 
 
-@contextlib.contextmanager
-def plain_reverse():
-    """Trace with the plain derivative of the velocity evaluations (the path before issue 16:
-    JAX's own linearization of the kernel). The jitted entry points
-    are replaced by their Python bodies meanwhile, so that a program is traced afresh and not
-    taken from the trace cache of the other path."""
-    from jaxsharp.uvlm import _steady
-
-    saved = [(mod, name, getattr(mod, name)) for mod, name in [
-        (_influence, "_CLOSED_FORM_ADJOINT"), (uvlm, "steady_aero"), (_steady, "steady_solve"),
-        (uvlm, "uvlm_step")]]
-    _influence._CLOSED_FORM_ADJOINT = False
-    for mod, name, fn in saved[1:]:
-        setattr(mod, name, fn.__wrapped__)
-    try:
-        yield
-    finally:
-        for mod, name, fn in saved:
-            setattr(mod, name, fn)
-
-
-def _temp_mb(compiled):
-    m = compiled.memory_analysis()
-    return float("nan") if m is None else m.temp_size_in_bytes / 2**20
-
-
-def reverse_table(repeat=7):
-    """Rows of the reverse-mode table: AR-8 flat wing (chord 1 m, span 8 m, 8 x 32 uniform
-    panels, no mirror), horseshoe wake, alpha 5 deg, U = 1 m/s, rho = 1; and one unsteady step
-    of the same lattice (prescribed wake of 16 rows, U dt = c / 8) from the steady state at 5 deg
-    into a flow at alpha (a prescribed-wake step).
-
-    For each (path, program): compile s (lower + XLA compile, cache off), run ms (median of
-    ``repeat`` calls after a warm-up, the programs of one problem timed in turn in each round),
-    ``x fwd`` (run over the forward run of the same path) and XLA temp MB. Programs: the
-    forward CL; jax.grad of CL w.r.t. alpha; jax.grad w.r.t. all vertex coordinates (the
-    shape gradient, 891 inputs); jax.jvp along alpha and along one vertex direction. Paths:
-    ``lean`` (jaxsharp's: velocity evaluations transposed by the closed-form adjoint
-    :func:`jaxsharp.uvlm._biot_savart.velocity_sum_adjoint`) and ``plain`` (JAX's own
-    linearization of the kernel, the path before issue 16); ``before``: a tree before issue 16
-    on ``PYTHONPATH`` (the same programs as ``plain``)."""
-    wing = uvlm.build_surface(jnp.array([0.0, -4.0, 0.0]), 1.0, 8.0, 8, 32)
-    v0 = wing.vertices_a
-    alpha0 = jnp.asarray(np.deg2rad(5.0))
-    dir_v = jax.random.normal(jax.random.PRNGKey(0), v0.shape)
-    dt = jnp.asarray(1.0 / 8.0)
-
-    def steady_cl(alpha, v):
-        return uvlm.steady_aero((wing.with_vertices(v),), 1.0, alpha, 1.0).cl
-
-    def flow(alpha):
-        return uvlm.FlowConditions(jnp.stack([jnp.cos(alpha), 0.0, jnp.sin(alpha)]))
-
-    state0 = uvlm.init_state((wing,), flow(alpha0), dt, 16, steady=True)
-
-    def step_cl(alpha, v):
-        _, loads = uvlm.uvlm_step((wing.with_vertices(v),), None, flow(alpha), state0, dt, 1.0)
-        return loads.lift / (0.5 * 8.0)
-
-    rows, values = [], {}
-    def programs(fn):
-        """New functions for each path: jax.jit's trace cache is keyed on the function."""
-        return {
-            "forward": lambda a, v: fn(a, v),
-            "grad alpha": jax.grad(lambda a, v: fn(a, v), argnums=0),
-            "grad vertices": jax.grad(lambda a, v: fn(a, v), argnums=1),
-            "jvp alpha": lambda a, v: jax.jvp(lambda x: fn(x, v), (a,), (jnp.ones(()),)),
-            "jvp vertices": lambda a, v: jax.jvp(lambda x: fn(a, x), (v,), (dir_v,)),
-        }
-
-    for problem, fn in [("steady", steady_cl), ("1 step", step_cl)]:
-        compiled = {}
-        paths = [("plain", plain_reverse), ("lean", contextlib.nullcontext)]
-        if not hasattr(_influence, "_CLOSED_FORM_ADJOINT"):  # a tree before issue 16
-            paths = [("before", contextlib.nullcontext)]
-        for path, ctx in paths:
-            for name, prog in programs(fn).items():
-                with ctx():
-                    t0 = time.perf_counter()
-                    c = jax.jit(prog).lower(alpha0, v0).compile()
-                    ct = time.perf_counter() - t0
-                compiled[path, name] = (c, ct)
-                values[problem, path, name] = jax.block_until_ready(c(alpha0, v0))
-        times = {k: [] for k in compiled}
-        for _ in range(repeat):
-            for k, (c, _) in compiled.items():
-                t0 = time.perf_counter()
-                jax.block_until_ready(c(alpha0, v0))
-                times[k].append(time.perf_counter() - t0)
-        med = {k: statistics.median(t) for k, t in times.items()}
-        for (path, name), (c, ct) in compiled.items():
-            rows.append((problem, path, name, ct, med[path, name] * 1e3,
-                         med[path, name] / med[path, "forward"], _temp_mb(c)))
-    diffs = []
-    for problem in ("steady", "1 step") if len(paths) == 2 else ():
-        for name in ("grad alpha", "grad vertices"):
-            a, b = values[problem, "lean", name], values[problem, "plain", name]
-            diffs.append((problem, name, float(jnp.max(jnp.abs(a - b)) / jnp.max(jnp.abs(b)))))
-    return rows, diffs
-
-
-def print_reverse_table(repeat=7):
-    rows, diffs = reverse_table(repeat)
-    print(f"reverse mode, AR-8 flat wing 8 x 32, horseshoe wake, alpha 5 deg; device "
-          f"{jax.devices()[0].device_kind}, load {os.getloadavg()[0]:.1f}")
-    print(f"{'problem':<8} {'path':<6} {'program':<14} {'compile s':>9} {'run ms':>9} "
-          f"{'x fwd':>6} {'temp MB':>8}")
-    for r in rows:
-        print(f"{r[0]:<8} {r[1]:<6} {r[2]:<14} {r[3]:9.2f} {r[4]:9.2f} {r[5]:6.2f} "
-              f"{r[6]:8.2f}")
-    for problem, name, d in diffs:
-        print(f"{problem} {name}: lean vs plain, max |diff| / max |plain| = {d:.1e}")
-
-
 def main():
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--reverse", action="store_true", help="the reverse-mode table only")
-    p.add_argument("--repeats", type=int, default=7)
-    args = p.parse_args()
-    print_reverse_table(args.repeats)
-    if args.reverse:
-        return
     rows = []
     # 1. kernel throughput: 2048 targets x a 100-row wake of 32 panels (segments ~ 6.5e3)
     rng = np.random.default_rng(0)

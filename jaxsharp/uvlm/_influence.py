@@ -9,9 +9,7 @@ zero). A ring grid ``(P+1, Q+1, 3)`` with ring circulations ``(P, Q)`` gives spa
 segment is evaluated once, and segments whose two indices coincide (exactly zero strength, e.g.
 the inner spanwise lines of a steady wake) are dropped.
 
-All (targets x segments) pairs are evaluated as one dense, fused block; reverse mode transposes
-it with the closed-form adjoint of the kernel (:func:`_closed_form`; forward mode is JAX's own
-jvp). Only above
+All (targets x segments) pairs are evaluated as one dense, fused block. Only above
 :data:`PAIR_BUDGET` pairs are the targets split into equal chunks (``lax.map`` over a padded
 ``(chunks, chunk, ...)`` array, rematerialised in reverse mode), so memory stays bounded however
 long the wake while small lattices compile to a single block.
@@ -21,26 +19,16 @@ Mirror images about y = 0 (a reflection ``R = diag(1, -1, 1)``): the image of a 
 ``R b -> R a`` with the same strength.
 """
 
-import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.core import ShapedArray
-from jax.custom_derivatives import SymbolicZero
-from jax.extend.core import Primitive
-from jax.interpreters import ad, batching, mlir
 
-from ._biot_savart import segment_velocity_pairs, velocity_sum_adjoint, wash_adjoint
+from ._biot_savart import segment_velocity_pairs
 
 _REFLECT = jnp.array([1.0, -1.0, 1.0])
 PAIR_BUDGET = 2**20  # target-segment pairs evaluated in one block before chunking the targets
-# velocity and wash evaluations differentiate in reverse mode by the closed-form adjoints of
-# _biot_savart (velocity_sum_adjoint, wash_adjoint; False: by JAX's own
-# linearization, the path before issue 16; benchmarks/uvlm.py and tests/test_uvlm_adjoint.py
-# switch it to measure and check the two side by side)
-_CLOSED_FORM_ADJOINT = True
 
 
 class SegmentSystem(NamedTuple):
@@ -119,6 +107,12 @@ def grid_system(grid, mirror=False) -> SegmentSystem:
     return build_system((grid,), (np.arange(p * q).reshape(p, q),), (mirror,), p * q)
 
 
+def concat_systems(systems) -> tuple:
+    """(start, end) of several systems concatenated, for a single evaluation pass."""
+    return (jnp.concatenate([s.start for s in systems]),
+            jnp.concatenate([s.end for s in systems]))
+
+
 def chunk_for(n_targets, n_segments, chunk_size=None) -> int:
     """Targets per block: all of them below :data:`PAIR_BUDGET` pairs unless ``chunk_size``."""
     if chunk_size is not None:
@@ -146,109 +140,16 @@ def map_targets(fn, targets, chunk):
     return jax.tree_util.tree_map(lambda o: o.reshape((n * chunk,) + o.shape[2:])[:t], out)
 
 
-def _velocity_part(p, start, end, strength, core_radius):
-    """Velocity (T, 3) at ``p`` of one part's segments ``start -> end`` with ``strength``."""
-    u = segment_velocity_pairs(p, start, end, core_radius)
-    return jnp.stack([jnp.sum(uk * strength[None], axis=1) for uk in u], axis=-1)
-
-
-def _wash_part(p, nrm, start, end, core_radius):
-    """Normal wash (T, S) at ``p`` along ``nrm`` of one part's unit segments."""
-    u = segment_velocity_pairs(p, start, end, core_radius)
-    return u[0] * nrm[:, 0:1] + u[1] * nrm[:, 1:2] + u[2] * nrm[:, 2:3]
-
-
-def _closed_form(plain, adjoint, name):
-    """``plain(*xs, core_radius)`` as a ``jax.custom_jvp`` whose tangent is a primitive linear
-    in its tangent arguments: forward mode (jvp, jacfwd) lowers it to JAX's own jvp of
-    ``plain``, reverse mode transposes it with ``adjoint(*xs, core_radius, cotangent)`` (the
-    cotangents of all ``xs``), which evaluates each pair once instead of storing and reading
-    back the dozen per-pair intermediates of JAX's linearization. Arguments with zero tangents
-    (targets, segments or strengths that stay put) are not differentiated; a moving core
-    radius falls back to JAX's own derivative."""
-    prim = Primitive(name)
-
-    def impl(*args, moving):
-        n = len(moving)
-        xs, core_radius, tangents = list(args[:n]), args[n], args[n + 1:]
-        idx = [i for i, m in enumerate(moving) if m]
-
-        def f(*ys):
-            full = list(xs)
-            for i, y in zip(idx, ys, strict=True):
-                full[i] = y
-            return plain(*full, core_radius)
-
-        return jax.jvp(f, tuple(xs[i] for i in idx), tuple(tangents))[1]
-
-    def abstract(*args, moving):
-        return jax.eval_shape(lambda *a: plain(*a), *args[:len(moving) + 1])
-
-    def transpose(ct, *args, moving):
-        n = len(moving)
-        known, tangents = args[:n + 1], args[n + 1:]
-        if any(ad.is_undefined_primal(x) for x in known):
-            raise NotImplementedError(f"{name} is linear in its tangents only")
-        if type(ct) is ad.Zero:
-            cts = [ad.Zero(t.aval) for t in tangents]
-        else:
-            cts = [c for c, m in zip(adjoint(*known, ct), moving, strict=True) if m]
-        return [None] * (n + 1) + [c if ad.is_undefined_primal(t) else None
-                                   for c, t in zip(cts, tangents, strict=True)]
-
-    def jvp(primals, tangents, *, moving):
-        tangents = [ad.instantiate_zeros(t) for t in tangents]
-        return jax.jvp(functools.partial(impl, moving=moving), tuple(primals), tuple(tangents))
-
-    def batch(args, dims, *, moving):
-        # dims: an axis or None (not mapped)
-        return jax.vmap(functools.partial(impl, moving=moving), in_axes=tuple(dims))(*args), 0
-
-    prim.def_impl(impl)
-    prim.def_abstract_eval(lambda *args, moving: ShapedArray(
-        *(lambda o: (o.shape, o.dtype))(abstract(*args, moving=moving))))
-    mlir.register_lowering(prim, mlir.lower_fun(impl, multiple_results=False))
-    ad.primitive_transposes[prim] = transpose
-    ad.primitive_jvps[prim] = jvp
-    batching.primitive_batchers[prim] = batch
-
-    f = jax.custom_jvp(plain)
-
-    def f_jvp(primals, tangents):
-        out = plain(*primals)
-        if not isinstance(tangents[-1], SymbolicZero):  # a moving core radius
-            tangents = [jnp.zeros(t.shape, t.dtype) if isinstance(t, SymbolicZero) else t
-                        for t in tangents]
-            return jax.jvp(plain, tuple(primals), tuple(tangents))
-        moving = tuple(not isinstance(t, SymbolicZero) for t in tangents[:-1])
-        if not any(moving):
-            return out, jnp.zeros_like(out)
-        xs, core_radius = primals[:-1], jnp.asarray(primals[-1], jnp.result_type(primals[0]))
-        return out, prim.bind(*xs, core_radius,
-                              *[t for t, m in zip(tangents[:-1], moving, strict=True) if m],
-                              moving=moving)
-
-    f.defjvp(f_jvp, symbolic_zeros=True)
-    return f
-
-
-velocity_part = _closed_form(_velocity_part, velocity_sum_adjoint, "uvlm_velocity_tangent")
-wash_part = _closed_form(_wash_part, wash_adjoint, "uvlm_wash_tangent")
-
-
-def concat_systems(systems) -> tuple:
-    """(start, end) of several systems concatenated, for a single evaluation pass."""
-    return (jnp.concatenate([s.start for s in systems]),
-            jnp.concatenate([s.end for s in systems]))
-
-
 def segments_velocity(points, start, end, strength, core_radius, chunk_size=None):
     """Velocity (T, 3) at ``points`` (T, 3) of segments (S, 3) with strengths (S,)."""
     if start.shape[0] == 0:
         return jnp.zeros_like(points)
-    part = velocity_part if _CLOSED_FORM_ADJOINT else _velocity_part
-    return map_targets(lambda p: part(p, start, end, strength, core_radius), (points,),
-                       chunk_for(points.shape[0], start.shape[0], chunk_size))
+
+    def fn(p):
+        u = segment_velocity_pairs(p, start, end, core_radius)
+        return jnp.stack([jnp.sum(uk * strength[None], axis=1) for uk in u], axis=-1)
+
+    return map_targets(fn, (points,), chunk_for(points.shape[0], start.shape[0], chunk_size))
 
 
 def system_velocity(points, systems, circulations, core_radius, chunk_size=None):
@@ -276,10 +177,10 @@ def normal_influence(points, normals, unknown, core_radius, chunk_size=None, kno
     known_strength = (jnp.concatenate([s.strengths(g) for s, g in zip(
         known, known_circulations, strict=True)]) if known else None)
     su = unknown.size
-    part = wash_part if _CLOSED_FORM_ADJOINT else _wash_part
 
     def fn(p, nrm):
-        w = part(p, nrm, start, end, core_radius)
+        u = segment_velocity_pairs(p, start, end, core_radius)
+        w = u[0] * nrm[:, 0:1] + u[1] * nrm[:, 1:2] + u[2] * nrm[:, 2:3]
         a = _columns(w[:, :su], unknown)
         wash = w[:, su:] @ known_strength if sk else jnp.zeros(p.shape[0], p.dtype)
         return a, wash
