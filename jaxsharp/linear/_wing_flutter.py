@@ -1,10 +1,8 @@
 """Flutter and divergence of a clamped wing from a speed sweep, with every crossing verified.
 
 :func:`wing_flutter` linearizes the coupled UVLM + beam step of a clamped wing about its
-undeformed state at zero incidence, or about its static aeroelastic equilibrium at a given root
-incidence (the deformed wing, ``alpha``), with a frozen wake and ``U dt`` = one chordwise panel,
-at every speed of a sweep, tracks every eigenvalue branch over speed and finds the crossings of
-``Re s = 0``.
+undeformed state at zero incidence (frozen wake, ``U dt`` = one chordwise panel) at every speed of
+a sweep, tracks every eigenvalue branch over speed and finds the crossings of ``Re s = 0``.
 
 A crossing is reported as flutter only if the discrete-time model resolves it. A mode that the
 time step resolves has a continuous-time frequency ``Im s``, ``s = log(z) / dt``, that does not
@@ -62,9 +60,6 @@ class WingFlutter:
     - ``divergence_speed_m_s``: first real-branch crossing (None if none).
     - ``left_out``: crossings not reported, each ``{"speed_m_s", "frequency_rad_s",
       "relative_change", "reason"}``.
-    - ``alpha_rad``: the root incidence of the equilibria linearized about (None: the
-      undeformed wing); ``static_failed_m_s``: the first speed of the sweep without a converged
-      static equilibrium, where the sweep ended (None if it ran to the end).
     - ``speeds_m_s`` (k,), ``eigenvalues`` (k, m): the tracked sweep (NaN where a branch has no
       eigenvalue); ``dt_s`` (k,) the time step at each speed; ``check_dt_factor``,
       ``resolution_tol``: the convergence check.
@@ -86,13 +81,10 @@ class WingFlutter:
     m_wake: int
     resolution_tol: float
     check_dt_factor: float
-    alpha_rad: float | None = None
-    static_failed_m_s: float | None = None
 
 
-def _linearize(model, speed, panel_chord, settings, q0, alpha):
-    return linearize_clamped_wing(model, speed, settings, q=q0, panel_chord=panel_chord,
-                                  alpha=alpha)
+def _linearize(model, speed, panel_chord, settings, q0):
+    return linearize_clamped_wing(model, speed, settings, q=q0, panel_chord=panel_chord)
 
 
 # one jitted entry for every _Linearizer (floats, the model's arrays and q0 traced): a second
@@ -102,57 +94,32 @@ _linearize_jit = eqx.filter_jit(_linearize)
 
 class _Linearizer:
     """The jitted linearization of one wing (floats traced: every speed of a sweep and every
-    time-step refinement runs the same program), about the undeformed wing at zero incidence
-    (``alpha=None``) or about its static aeroelastic equilibrium at the root incidence
-    ``alpha`` (rad) at each speed (``static_load_steps`` load increments from the undeformed
-    wing; one compiled static solve for every speed)."""
+    time-step refinement runs the same program)."""
 
-    def __init__(self, model, m_wake, panel_chord, alpha=None, static_load_steps=4):
+    def __init__(self, model, m_wake, panel_chord):
         from ..beam import reference_state
         from ..coupled import CoupledSettings
         from ..uvlm import FrozenWake
 
         settings = CoupledSettings(free_flying=False, m_wake=m_wake, wake=FrozenWake())
+        q0 = reference_state(model.beam)
         self.model = model
-        self.alpha = alpha
-        self.static_load_steps = int(static_load_steps)
         self.panel_chord = jnp.asarray(panel_chord, jnp.float64)
-        a = jnp.asarray(0.0 if alpha is None else alpha, jnp.float64)
-        self._fn = lambda m, u, pc, q: _linearize_jit(m, u, pc, settings, q, a)
-        self._q_ref = reference_state(model.beam)
-        self._states = {}  # speed -> equilibrium q, shared with the refined linearizer
+        self._fn = lambda m, u, pc: _linearize_jit(m, u, pc, settings, q0)
         self._cache = {}
 
     def refined(self, panel_chord):
-        """The same compiled program at another ``U dt`` (the wake keeps its rows), about the
-        same equilibria."""
+        """The same compiled program at another ``U dt`` (the wake keeps its rows)."""
         other = object.__new__(_Linearizer)
-        other.__dict__.update(self.__dict__)
-        other._cache = {}
+        other.model, other._fn, other._cache = self.model, self._fn, {}
         other.panel_chord = jnp.asarray(panel_chord, jnp.float64)
         return other
-
-    def state(self, speed):
-        """The equilibrium ``q`` (n, 6) the wing is linearized about at ``speed``; raises
-        ``RuntimeError`` (with the residual) where the static solve does not converge."""
-        if self.alpha is None:
-            return self._q_ref
-        key = float(speed)
-        if key not in self._states:
-            from ..coupled import static_aeroelastic
-
-            self._states[key] = static_aeroelastic(
-                self.model, jnp.asarray(key, jnp.float64),
-                jnp.asarray(self.alpha, jnp.float64),
-                n_load_steps=self.static_load_steps).q
-        return self._states[key]
 
     def system(self, speed):
         """The linear model at ``speed`` (cached: the checks revisit the sweep's speeds)."""
         key = ("system", float(speed))
         if key not in self._cache:
-            self._cache[key] = self._fn(self.model, jnp.asarray(float(speed)), self.panel_chord,
-                                        self.state(speed))
+            self._cache[key] = self._fn(self.model, jnp.asarray(float(speed)), self.panel_chord)
         return self._cache[key]
 
     def __call__(self, speed):
@@ -165,11 +132,12 @@ class _Linearizer:
         return self._cache[key]
 
 
-def _structural_content(model, ss, vector, n_modes, q0):
+def _structural_content(model, ss, vector, n_modes):
     """Kinetic-energy shares of the structural part ``q`` of an eigenvector on the natural
-    modes in vacuo about the state ``q0`` (``eta = Phi^T M q``, unit modal mass)."""
-    from ..beam import mass_matrix, natural_modes
+    modes in vacuo (``eta = Phi^T M q``, unit modal mass)."""
+    from ..beam import mass_matrix, natural_modes, reference_state
 
+    q0 = reference_state(model.beam)
     modes = natural_modes(model.beam, q0, n_modes=n_modes)
     free = _free_nodes(model)
     n_free = len(free)
@@ -234,8 +202,8 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
                  check_dt_factor: float = 0.5, n_content_modes: int = 10,
                  re_tol: float = 1e-6, im_tol: float = 1e-6, refine: bool = True,
                  max_checks: int = 12, check_wake_length: bool = False,
-                 neutral_tol: float = 1e-3, alpha: float | None = None,
-                 static_load_steps: int = 4, log=None) -> WingFlutter:
+                 neutral_tol: float = 1e-3,
+                 log=None) -> WingFlutter:
     """Flutter and divergence of the clamped ``model`` over ``speeds`` (m/s, ascending).
 
     - ``wake_chords``: frozen wake length in root chords (closed by a semi-infinite row);
@@ -253,12 +221,6 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
       wing: 1e-9 to 1e-5 for the undamped in-plane, axial and shear modes, 5e-2 for its
       flutter), left out without the time-step check.
     - ``refine``: secant iterations on ``Re s(V) = 0`` of the flutter branch.
-    - ``alpha`` (rad): None linearizes about the undeformed wing at zero incidence; a root
-      incidence linearizes at each speed about the static aeroelastic equilibrium there
-      (:func:`~jaxsharp.coupled.static_aeroelastic` with ``static_load_steps`` load increments,
-      the model's gravity included), the flutter of the deformed wing. The sweep ends at the
-      first speed whose static solve does not converge (``static_failed_m_s``); the structural
-      content is then taken on the natural modes about the deformed wing at the flutter point.
     - ``log``: optional ``callable(str)`` for progress.
     """
     speeds = np.asarray(speeds, float)
@@ -275,24 +237,12 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
     m_chord = model.surfaces[0].offsets_a.shape[0] - 1
     panel = float(panel_length(model))
     m_wake = max(int(round(wake_chords * m_chord)), 2)
-    base = _Linearizer(model, m_wake, panel, alpha=alpha, static_load_steps=static_load_steps)
+    base = _Linearizer(model, m_wake, panel)
     fine = None  # built on the first check
 
     rows, dts = [], []
     n_states = 0
-    static_failed = None
     for i, u in enumerate(speeds):
-        try:
-            base.state(u)
-        except RuntimeError as err:
-            if i < 2:
-                raise RuntimeError(f"wing_flutter: no static equilibrium at {u:g} m/s, alpha "
-                                   f"{alpha} rad, to linearize about ({err})") from err
-            static_failed = float(u)
-            say(f"  {i + 1}/{len(speeds)}: U = {u:g} m/s: the static solve does not converge;"
-                " the sweep ends here")
-            speeds = speeds[:i]
-            break
         s, dt, n_states = base(u)
         if rows:  # same branch, same column: pad to the previous width, then match
             s = np.concatenate([s, np.full(max(0, len(rows[-1]) - len(s)), np.nan + 0j)])
@@ -329,10 +279,8 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
         n_checked += 1
         if fine is None:
             m_fine = int(round(m_wake / check_dt_factor)) if check_wake_length else m_wake
-            fine = (_Linearizer(model, m_fine, panel * check_dt_factor, alpha=alpha,
-                                static_load_steps=static_load_steps)
-                    if check_wake_length else base.refined(panel * check_dt_factor))
-            fine._states = base._states
+            fine = (_Linearizer(model, m_fine, panel * check_dt_factor) if check_wake_length
+                    else base.refined(panel * check_dt_factor))
             say(f"  checking crossings at dt x {check_dt_factor:g} ({m_fine} wake rows"
                 + ("; compiles once)" if check_wake_length else ")"))
         change, s_fine = 0.0, []
@@ -362,7 +310,7 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
     if flutter is None:
         return WingFlutter(None, None, None, None, None, None, None, divergence,
                            tuple(left_out), speeds, eig, np.asarray(dts), n_states, m_wake,
-                           resolution_tol, check_dt_factor, alpha, static_failed)
+                           resolution_tol, check_dt_factor)
 
     vc, j, i, change, fine_speed = flutter
     # secant refinement of Re s(V) = 0 on the tracked branch (same compiled program)
@@ -384,9 +332,9 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
     ss = base.system(vc)
     _, vec_c, _ = left_right_vectors(np.asarray(ss.A), np.asarray(ss.E),
                                      np.exp(s_c * float(ss.dt)))
-    content, name = _structural_content(model, ss, vec_c, n_content_modes, base.state(vc))
+    content, name = _structural_content(model, ss, vec_c, n_content_modes)
     return WingFlutter(float(vc), float(abs(s_c.imag)), complex(s_c), content, name,
                        float(change), None if fine_speed is None else float(fine_speed),
                        divergence, tuple(left_out), speeds, eig, np.asarray(dts), n_states,
-                       m_wake, resolution_tol, check_dt_factor, alpha, static_failed)
+                       m_wake, resolution_tol, check_dt_factor)
 
