@@ -192,11 +192,13 @@ def aircraft_stability(lin: AircraftLinearization | SystemLinearization, *,
     ``n_modes=None``: all finite eigenvalues (dense QZ after exact elimination of the constraint
     rows; two thousand states take about a minute); ``n_modes=k``: the k nearest ``target``
     (1/s) by shift-invert Arnoldi. Labels: :func:`flight_mode_labels` with ``lin.mode_scales``
-    on the eigenvalues with ``|Im s| <= resolved_rad_s`` (default half the Nyquist frequency
+    on the eigenvalues with ``|s| <= resolved_rad_s`` (default half the Nyquist frequency
     ``pi / (2 dt)``): ``'aeroelastic'`` where deformation rates carry more than half of the
     kinetic energy of the eigenvector, ``'neutral'`` for the heading mode (``s = 0``); faster
-    ones are ``'unresolved'`` (structural modes the time step does not resolve, whose discrete
-    eigenvalues are numerical).
+    ones are ``'unresolved'`` (modes the time step does not resolve, whose discrete eigenvalues
+    are numerical: fast oscillations, and real ones decaying by more than a factor
+    ``exp(pi / 2)`` per step, e.g. ``z ~ 1e-9``, which a bound on ``|Im s|`` alone let through
+    and named after their content, a "roll" at -1250 1/s).
     """
     if isinstance(lin, SystemLinearization):
         if not lin.model.free_flying:
@@ -211,7 +213,7 @@ def aircraft_stability(lin: AircraftLinearization | SystemLinearization, *,
 
     def labeler(e):
         s = np.asarray(e.s)
-        ok = np.nonzero(np.abs(s.imag) <= limit)[0]
+        ok = np.nonzero(np.abs(s) <= limit)[0]
         sub = Eigen(e.z[ok], e.s[ok], e.vectors[:, ok], e.dt, e.names)
         labels = np.array(["unresolved"] * len(s), dtype=object)
         labels[ok] = flight_mode_labels(sub, groups, scales=scales)
