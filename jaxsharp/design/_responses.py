@@ -173,9 +173,10 @@ def aircraft_least_damped(model, design: SparDesign, spar: BoxSpar, u_inf, *, m_
                           max_abs_imag: float | None = None, min_abs_s: float = 1e-3):
     """The least-damped continuous eigenvalue ``s`` (1/s) of the trimmed free aircraft with the
     wing of ``design`` (strongly coupled step, frozen wake of ``m_wake`` rows, ``U dt`` = one
-    chordwise panel), among the resolved ones (``|Im s| <= max_abs_imag``, default half the
-    Nyquist frequency, as :func:`jaxsharp.linear.aircraft_stability` labels them) and
-    ``|s| >= min_abs_s`` (the neutral heading and position modes left out).
+    chordwise panel), among the oscillations the time step resolves (``|Im s| <=
+    max_abs_imag``, default half the Nyquist frequency; real eigenvalues are all kept: a
+    deadbeat one far beyond the time step is never the least damped) and ``|s| >= min_abs_s``
+    (the neutral heading and position modes left out).
 
     Differentiable in ``design``/``spar``: the trim by the implicit function theorem, the
     linearization by forward-over-forward autodiff (a jvp of the ``jax.jacfwd`` of the coupled
