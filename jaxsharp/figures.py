@@ -451,34 +451,15 @@ def _gust_figure(flex: dict, speed: float, out: Path):
     return g, [path], numbers
 
 
-def _critical_gain(g, sign: float, lo: float = 1e-5, hi: float = 1e-1,
-                   rtol: float = 1e-2) -> float:
-    """|Kp| (rad/(N m)) where the RBM -> aileron_sym P loop (Kp of ``sign``) first adds an
-    unstable eigenvalue, by geometric bisection on
-    :func:`~jaxsharp.control.closed_loop_stability` to ``rtol``."""
-    from .control import PID, closed_loop_stability
-
-    def unstable(k):
-        return closed_loop_stability(g, PID(sign * k), _SENSOR, _ACTUATOR).new_unstable > 0
-
-    if unstable(lo) or not unstable(hi):
-        raise RuntimeError(f"the RBM -> aileron_sym loop is not stable at |Kp| = {lo:g} and "
-                           f"unstable at {hi:g} rad/(N m): no critical gain between.")
-    while hi / lo > 1.0 + rtol:
-        mid = float(np.sqrt(lo * hi))
-        lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
-    return float(np.sqrt(lo * hi))
-
-
 def _closed_loop_figure(g, gust: dict, out: Path):
     """The seed's Fig. 8: open against closed loop at the critical gust."""
     from .cli import _control_effect
-    from .control import PID, closed_loop_encounter, closed_loop_stability
+    from .control import PID, closed_loop_encounter, closed_loop_stability, critical_loop_gain
     from .encounter import linear_encounter, one_minus_cosine, peak
 
     # u = Kp e = -Kp dRBM must oppose dRBM: Kp has the sign of d RBM / d aileron
     sign = float(np.sign(_control_effect(g, _SENSOR[0], _ACTUATOR[0])))
-    k_crit = _critical_gain(g, sign)
+    k_crit = critical_loop_gain(g, PID(sign), _SENSOR, _ACTUATOR)
     pid = PID(sign * 0.5 * k_crit)
     field = one_minus_cosine(g, gust["intensity_m_s"], gust["critical_length_m"])
     names = tuple(row[0] for row in _FIG8)

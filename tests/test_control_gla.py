@@ -51,6 +51,7 @@ from jaxsharp.control import (
     closed_loop_matrix,
     closed_loop_stability,
     closed_loop_sweep,
+    critical_loop_gain,
     gla_loss,
     tune_gla,
 )
@@ -85,17 +86,10 @@ def hale_gust():
     return g, float(crit.length)
 
 
-def _critical_gain(g, lo=1e-4, hi=2e-2, rtol=1e-4):
+def _critical_gain(g):
     """|Kp| at which the P loop RBM -> aileron_sym (Kp < 0) first adds an unstable eigenvalue
-    (bisection on closed_loop_stability; the loop is stable at lo and unstable at hi)."""
-    def unstable(k):
-        return closed_loop_stability(g, PID(-k), S, A).new_unstable > 0
-
-    assert not unstable(lo) and unstable(hi)
-    while hi - lo > rtol * hi:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
-    return 0.5 * (lo + hi)
+    (control.critical_loop_gain, bisection to 1e-4)."""
+    return critical_loop_gain(g, PID(-1.0), S, A, lo=1e-4, hi=2e-2, rtol=1e-4)
 
 
 @pytest.fixture(scope="module")

@@ -21,6 +21,7 @@ from ._gla import closed_loop_encounter as closed_loop_encounter
 from ._gla import closed_loop_matrix as closed_loop_matrix
 from ._gla import closed_loop_stability as closed_loop_stability
 from ._gla import closed_loop_sweep as closed_loop_sweep
+from ._gla import critical_loop_gain as critical_loop_gain
 from ._pid import PID as PID
 from ._pid import PIDController as PIDController
 from ._pid import PIDControllerState as PIDControllerState

@@ -31,7 +31,7 @@ from ._closed_loop import _pid_matrices, _structure
 from ._pid import PID, _concrete
 
 __all__ = ["closed_loop_encounter", "closed_loop_sweep", "ClosedLoopPeaks",
-           "closed_loop_matrix", "closed_loop_stability", "LoopStability"]
+           "closed_loop_matrix", "closed_loop_stability", "critical_loop_gain", "LoopStability"]
 
 
 def _names(x) -> tuple[str, ...]:
@@ -223,3 +223,27 @@ def closed_loop_stability(g: LinearGustModel, pid: PID, sensors: Sequence[str],
     n_ol = int(np.sum(np.abs(z_ol) > 1.0 + tol))
     return LoopStability(float(np.max(np.abs(z_cl))), _real_s(z_cl, dt),
                          float(np.max(np.abs(z_ol))), _real_s(z_ol, dt), max(n_cl - n_ol, 0))
+
+
+def critical_loop_gain(g: LinearGustModel, pid: PID, sensors: Sequence[str],
+                       actuators: Sequence[str], *, lo: float = 1e-5, hi: float = 1e-1,
+                       rtol: float = 1e-2) -> float:
+    """The factor ``k`` scaling ``Kp, Ki, Kd`` of ``pid`` together at which the closed loop of
+    the gust model first adds an unstable eigenvalue to the open loop's
+    (:func:`closed_loop_stability`'s ``new_unstable``; the free aircraft's neutral heading and
+    altitude modes at ``|z| = 1`` do not count), by geometric bisection in ``[lo, hi]`` to
+    ``rtol`` relative. With ``pid = PID(sign)`` it is the critical ``|Kp|`` of a P law.
+    Raises ``ValueError`` unless the loop is stable at ``lo`` and unstable at ``hi``. Host
+    computation (:func:`jaxsharp.control.critical_gain` is the spectral-radius version for a
+    descriptor plant)."""
+    def unstable(k):
+        p = eqx.tree_at(lambda q: (q.Kp, q.Ki, q.Kd), pid, (k * pid.Kp, k * pid.Ki, k * pid.Kd))
+        return closed_loop_stability(g, p, sensors, actuators).new_unstable > 0
+
+    if unstable(lo) or not unstable(hi):
+        raise ValueError(f"critical_loop_gain: the loop is not stable at the factor {lo:g} and "
+                         f"unstable at {hi:g}: no critical gain between.")
+    while hi / lo > 1.0 + rtol:
+        mid = float(np.sqrt(lo * hi))
+        lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
+    return float(np.sqrt(lo * hi))
