@@ -19,13 +19,17 @@ critical factor (1.821) of its direction (6 dB simultaneous gain margin): 78.7 %
 gust (hand P 74.4 %), design 73.4 % (69.3 %), 87.7 % at 90 m, 2.58 deg, 14.0 deg/s (limits 10
 deg, 100 deg/s). Clipped Adam on the ROM (gains in critical-gain units per sensor, 25 steps,
 14.6 s) refines it to 77.9 % / design 73.9 % (its margin loop at |z| = 1.0005, within
-tune_gla's margin_tol). The 80 % goal is not reached within the 6 dB margin: the elastic mode
+tune_gla's margin_tol). The P law does not reach 80 % within the 6 dB margin: the elastic mode
 at the loop's phase crossing (2.80 Hz, |G| = 210.7 N m/rad against 1131 at the gust's 0.65 Hz;
 1/210.7 = 4.746e-3, the bisection's critical gain 4.739e-3) sets the gain; the P law at 0.25 /
 0.5 / 0.6 / 0.7 / 0.8 / 0.9 of it: 56.0 / 73.8 / 77.7 / 80.6 / 82.7 / 84.3 % (design 51.8 /
 68.4 / 71.5 / 73.6 / 75.6 / 77.3 %): 80 % needs a 3.1 dB margin. A notch on the mode
 (SensorFilter.notch, 2.66 Hz, pole damping 0.1-0.35) lowers the critical gain to 0.66-0.91 of
 the P law's (its phase lag moves the crossing to 1.6-2.1 Hz): 60.0-71.2 % at its 6 dB.
+A lead-notch section on the RBM (zeros 3.5 Hz / 0.13 below poles 4.9 Hz / 0.12) moves the
+crossing up to 3.68 Hz instead: its critical gain is 1.43x the P law's, and at half of it 81.0 %
+at the critical gust (design 75.9 %), the 80 % goal, with the margin sensitive to the section's
+place (5 % low: 2.9 dB; test_lead_notch_law_reaches_80_percent).
 Nonlinear march (PIDController, root_moment_b[1] -> channel 3, 150 steps): hand P law peak dRBM
 13.696 N m vs linear 13.941 N m (1.76 %). Thermal (Updraft 2 m/s, 60 m, 150 m ahead; altitude +
 pitch -> elevator PD): |dh| 4.37 -> 1.82 m, |dtheta| 0.49 -> 3.34 deg, 5.84 deg of elevator; one
@@ -46,6 +50,7 @@ import pytest
 from jaxsharp.cases import hale
 from jaxsharp.control import (
     PID,
+    SensorFilter,
     close_loop,
     closed_loop_encounter,
     closed_loop_matrix,
@@ -430,6 +435,116 @@ def test_mimo_tuning_gradient(hale_gust, rom, p_law, mimo_law):
     assert res.feasible and h["ratio"][res.best] <= h["ratio"][0] + 1e-12
     assert res.design_reduction_percent >= f0["design"] - 0.5
     assert res.max_command_deg <= 10.0 and res.stability.new_unstable == 0
+
+
+# ------------------------------------------------------------------------------------------------
+# issue 12's 80 % goal: the P law on the RBM through a lead-notch section, at a 6 dB margin
+# ------------------------------------------------------------------------------------------------
+
+# the section (found by a host Nelder-Mead search over one second-order section and the gain on
+# this model, round values kept): a lightly damped zero pair below a pole pair, unit DC gain
+LEAD_NOTCH = {"zero_hz": 3.5, "zero_damping": 0.13, "pole_hz": 4.9, "pole_damping": 0.12}
+
+
+def _lead_notch(detune=1.0):
+    """SensorFilter (s^2 / wz^2 + 2 zz s / wz + 1) / (s^2 / wp^2 + 2 zp s / wp + 1) of
+    LEAD_NOTCH, both frequencies times ``detune``, plain Tustin (no prewarp)."""
+    p = LEAD_NOTCH
+    wz, wp = (2 * np.pi * detune * p[k] for k in ("zero_hz", "pole_hz"))
+    return SensorFilter([1 / wz ** 2, 2 * p["zero_damping"] / wz, 1.0],
+                        [1 / wp ** 2, 2 * p["pole_damping"] / wp, 1.0])
+
+
+def _plant_response(g, freq_hz):
+    """G(exp(i w dt)) from aileron_sym to the root bending moment (N m/rad), dense solves."""
+    a, b = np.asarray(g.a), np.asarray(g.b_u[:, g.input_index(A)]).ravel()
+    c_s = np.asarray(g.c[g.sensor_index(S)]).ravel()
+    z = np.exp(1j * 2 * np.pi * np.atleast_1d(freq_hz) * float(g.dt))
+    return np.array([c_s @ np.linalg.solve(zi * np.eye(len(a)) - a, b) for zi in z])
+
+
+def test_lead_notch_law_reaches_80_percent(hale_gust, p_law):
+    """RBM -> aileron_sym through a lead-notch section at half its own critical gain (6 dB
+    simultaneous gain margin): 81.0 % at the critical gust (the 6 dB P law 73.8 %), better at
+    every length (design load 75.9 % against 68.4 %), 2.21 deg and 14.7 deg/s of aileron. Why
+    it works: the P law's loop reaches positive feedback at 2.80 Hz, where |G| = 210.7 N m/rad
+    is only 5.4 times below the gust band's 1131; the section keeps |F| ~ 1 in the gust band
+    (0.983 at 0.65 Hz, +1.0 deg) and gives |F| 0.577 with +21.5 deg of lead at 2.80 Hz, so the
+    crossing moves up to 3.685 Hz, where |G F| = 1 / k_f: the critical gain rises 1.43x, and
+    so does the gain in the gust band.
+
+    Its limits, measured on the host (numpy, 6000 frequencies up to the Nyquist 15 Hz; not
+    asserted here): the modulus margin stays the P law's (max |S| 2.19 at 1.95 Hz, P law 2.22
+    at 1.86 Hz); a second crossing near the Nyquist frequency (13.54 Hz, the UVLM's dynamics at
+    one chord per step) sits at |L| 0.45, 6.9 dB; and the margin rests on the section's place
+    against the loop's 3.5-3.7 Hz feature: the section 5 % low (both frequencies x 0.95) at the
+    same gain leaves 1.39x, 2.9 dB (asserted: < 1.6x), 5 % high 2.23x. Asked for more (6 dB
+    with the section detuned +-5 %, 12 dB above 8 Hz, max |S| <= 2.25), the same host search
+    (Nelder-Mead, 8 starts) finds at most 77.5 % with one section on the RBM, 77.2 % with the
+    PID's filtered derivative as a lead-lag beside it (it went to beta = 1, none) and the same
+    with a second section on the tip deflection (its gain went to 0; one start): 80 % at 6 dB
+    is reached on this model, without margin to spare for its frequencies."""
+    g, length = hale_gust
+    k_c, hand = p_law
+    t0 = time.perf_counter()
+    # the law's gain: half the section's critical gain (its lower bracket: a stable loop)
+    k_f = critical_loop_gain(g, PID(-1.0, sensor_filter=_lead_notch()), S, A, lo=4e-3,
+                             hi=1.2e-2, rtol=1e-3) / 1.001
+
+    def law(c=1.0, detune=1.0):
+        return PID(-0.5 * c * k_f, sensor_filter=_lead_notch(detune))
+
+    lengths = [20.0, length, 90.0]
+    f_h, f_n = _figures(g, hand, S, lengths), _figures(g, law(), S, lengths)
+    # the simultaneous margin: stable with every gain up to twice the law's; the section 5 %
+    # low (both frequencies x 0.95) at the law's gain: stable, but not with the gains x 1.6
+    new = {c: closed_loop_stability(g, law(c), S, A).new_unstable for c in (0.5, 1.0, 2.0)}
+    low = {c: closed_loop_stability(g, law(c, 0.95), S, A).new_unstable for c in (1.0, 1.6)}
+    # the loop: the section's response, and the new phase crossing (bisection on Im L)
+    fil = law().sensor_filter
+
+    def loop(f):
+        return 0.5 * k_f * complex(fil.frequency_response(f, g.dt)[0, 0]) * complex(
+            _plant_response(g, f)[0])
+
+    f_band, f_old = (complex(fil.frequency_response(f, g.dt)[0, 0]) for f in (0.65, 2.80))
+    lo_f, hi_f = 3.3, 4.0
+    l_lo = loop(lo_f)
+    assert l_lo.imag * loop(hi_f).imag < 0
+    for _ in range(14):
+        mid = 0.5 * (lo_f + hi_f)
+        l_mid = loop(mid)
+        if l_lo.imag * l_mid.imag < 0:
+            hi_f = mid
+        else:
+            lo_f, l_lo = mid, l_mid
+    l_x = loop(0.5 * (lo_f + hi_f))
+    print(f"lead-notch law ({time.perf_counter() - t0:.1f} s): critical gain {k_f:.4e} = "
+          f"{k_f / k_c:.3f} x the P law's; Kp {-0.5 * k_f:.4e}; new unstable at c x the gains "
+          f"{new}, with the section 5 % low {low}")
+    for name, f in (("hand P", f_h), ("lead-notch", f_n)):
+        print(f"{name}: open {f['open']}, closed {f['closed']} N m, reduction {f['red']} %, "
+              f"design {f['design']:.1f} %, |u| {f['u_deg']:.2f} deg, |du/dt| "
+              f"{f['rate_deg_s']:.1f} deg/s")
+    print(f"F(0.65 Hz) {abs(f_band):.3f} at {np.degrees(np.angle(f_band)):+.1f} deg, F(2.80 Hz) "
+          f"{abs(f_old):.3f} at {np.degrees(np.angle(f_old)):+.1f} deg; loop crossing at "
+          f"{lo_f:.4f} Hz, L = {l_x.real:.4f} {l_x.imag:+.1e}i")
+    # the goal: >= 80 % at the critical gust (measured 80.98 %), better than the 6 dB P law at
+    # every length (34.5 / 81.0 / 85.5 % against 22.1 / 73.8 / 80.3 % at 20 / 46.4 / 90 m), the
+    # aileron inside +-10 deg and 100 deg/s (measured 2.21 deg, 14.7 deg/s)
+    assert f_n["red"][1] >= 80.0 and np.all(f_n["red"] > f_h["red"] + 3.0)
+    assert f_n["u_deg"] <= 10.0 and f_n["rate_deg_s"] <= 100.0
+    # the 6 dB simultaneous gain margin
+    assert all(v == 0 for v in new.values())
+    # the mechanism: the gain rises 1.43x (measured); |F| ~ 1 in the gust band, attenuation with
+    # lead at the P law's 2.80 Hz crossing; at the new crossing L = 1/2 (k_f = 1 / |G F| there:
+    # the eigenvalue bisection, 1e-3, and the frequency bisection agree)
+    assert 1.3 < k_f / k_c < 1.6
+    assert abs(abs(f_band) - 1.0) < 0.03 and abs(f_old) < 0.7 and np.angle(f_old) > 0.2
+    assert 3.5 < lo_f < 3.8 and abs(l_x.real - 0.5) < 2e-3 and abs(l_x.imag) < 1e-3
+    # the sensitivity to the section's place: 5 % low it leaves less than 1.6x (4.1 dB;
+    # measured 1.39x, 2.9 dB)
+    assert low[1.0] == 0 and low[1.6] > 0
 
 
 def test_nonlinear_closed_loop(hale_gust, p_law):

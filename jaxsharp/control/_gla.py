@@ -216,9 +216,13 @@ def closed_loop_stability(g: LinearGustModel, pid: PID, sensors: Sequence[str],
     """Eigenvalues of :func:`closed_loop_matrix` (dense numpy) against those of the open loop:
     spectral radius, max real part of the continuous eigenvalues, and the count of unstable
     eigenvalues the feedback adds (:class:`LoopStability`). Host computation."""
+    return _stability(g, pid, sensors, actuators, tol, np.linalg.eigvals(np.asarray(g.a)))
+
+
+def _stability(g, pid, sensors, actuators, tol, z_ol) -> LoopStability:
+    """:func:`closed_loop_stability` with the open loop's eigenvalues ``z_ol`` given."""
     dt = float(g.dt)
     z_cl = np.linalg.eigvals(np.asarray(closed_loop_matrix(g, pid, sensors, actuators)))
-    z_ol = np.linalg.eigvals(np.asarray(g.a))
     n_cl = int(np.sum(np.abs(z_cl) > 1.0 + tol))
     n_ol = int(np.sum(np.abs(z_ol) > 1.0 + tol))
     return LoopStability(float(np.max(np.abs(z_cl))), _real_s(z_cl, dt),
@@ -236,9 +240,11 @@ def critical_loop_gain(g: LinearGustModel, pid: PID, sensors: Sequence[str],
     Raises ``ValueError`` unless the loop is stable at ``lo`` and unstable at ``hi``. Host
     computation (:func:`jaxsharp.control.critical_gain` is the spectral-radius version for a
     descriptor plant)."""
+    z_ol = np.linalg.eigvals(np.asarray(g.a))  # once: the bisection needs the closed loop's
+
     def unstable(k):
         p = eqx.tree_at(lambda q: (q.Kp, q.Ki, q.Kd), pid, (k * pid.Kp, k * pid.Ki, k * pid.Kd))
-        return closed_loop_stability(g, p, sensors, actuators).new_unstable > 0
+        return _stability(g, p, sensors, actuators, 1e-9, z_ol).new_unstable > 0
 
     if unstable(lo) or not unstable(hi):
         raise ValueError(f"critical_loop_gain: the loop is not stable at the factor {lo:g} and "
