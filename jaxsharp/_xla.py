@@ -19,6 +19,15 @@ The flag only takes effect if jaxsharp is imported before the first JAX computat
 process (XLA reads ``XLA_FLAGS`` once, when the CPU client is created); otherwise it changes
 nothing. It is part of JAX's persistent-cache key, so programs compiled with and without it never
 mix.
+
+``JAXSHARP_MARCH_XLA_OPT=N`` (an integer, 0-3; unset by default): the time marches, programs
+that run one compiled step hundreds of times (:func:`jaxsharp.coupled.simulate`), compile at XLA
+backend optimisation level ``N`` (with LLVM's expensive passes unless ``N`` is 0) whatever
+``XLA_FLAGS`` says. The test suite compiles everything else at level 0 (cheaper compiles) and
+sets ``N = 3``, XLA's default, for the marches: measured on the coarse free ``hale``'s 300-step
+strongly coupled march (CPU s, side by side), level 0 compiles in 32 s and runs in 18.3 s, level
+3 in 51 s and 8.5 s, so a march run twice or more is cheaper at level 3. Unset, these programs
+compile exactly as every other one (same compile options, same persistent-cache keys).
 """
 
 from __future__ import annotations
@@ -27,6 +36,20 @@ import os
 
 FLAG = "--xla_cpu_use_fusion_emitters=false"
 _OFF = {"0", "false", "no", "off"}
+
+
+def march_jit_kwargs(environ=os.environ) -> dict:
+    """Keyword arguments for the ``eqx.filter_jit`` of a time march: ``compiler_options``
+    from ``JAXSHARP_MARCH_XLA_OPT`` (module docstring), or none when it is unset."""
+    raw = environ.get("JAXSHARP_MARCH_XLA_OPT", "").strip()
+    if not raw:
+        return {}
+    if raw not in {"0", "1", "2", "3"}:
+        raise ValueError(f"JAXSHARP_MARCH_XLA_OPT={raw!r}: expected an XLA backend optimisation "
+                         "level 0, 1, 2 or 3 (or unset)")
+    level = int(raw)
+    return {"compiler_options": {"xla_backend_optimization_level": level,
+                                 "xla_llvm_disable_expensive_passes": level == 0}}
 
 
 def configure_xla_flags(environ=os.environ) -> bool:

@@ -10,15 +10,21 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 # Every program of the test run (the library's too, and those of the notebooks and CLI processes
 # it starts: they inherit XLA_FLAGS, so they share the persistent cache) compiles at XLA's
-# cheapest level, tests/helpers.CHEAP_COMPILE as flags. Measured side by side on
-# test_coupled_dynamics, test_encounter and test_control_gla (-n0, cache off, both at once): 650
-# -> 506 CPU s (-22 %); long marches run up to 2x slower, compilation, most of the suite, is
-# cheaper. The same checks and tolerances. JAXSHARP_TEST_XLA_OPT=default keeps XLA's default.
+# cheapest level, tests/helpers.CHEAP_COMPILE as flags, the time marches excepted (below).
+# Measured side by side on test_coupled_dynamics, test_encounter and test_control_gla (-n0,
+# cache off, both at once): 650 -> 506 CPU s (-22 %); long marches run up to 2x slower,
+# compilation, most of the suite, is cheaper. The same checks and tolerances.
+# JAXSHARP_TEST_XLA_OPT=default keeps XLA's default.
 _flags = os.environ.get("XLA_FLAGS", "")
 if (os.environ.get("JAXSHARP_TEST_XLA_OPT", "cheap") != "default"
         and "xla_backend_optimization_level" not in _flags):
     os.environ["XLA_FLAGS"] = (_flags + " --xla_backend_optimization_level=0"
                                " --xla_llvm_disable_expensive_passes=true").strip()
+    # ... but for the time marches, each run for hundreds of steps: they compile at XLA's
+    # default level 3 (jaxsharp._xla.march_jit_kwargs; the coupled `hale`'s 300-step march:
+    # 45 s compile and 6.1 s run instead of 32 s and 18.3 s, CPU, side by side). Inherited by
+    # the notebook and CLI processes like XLA_FLAGS, so their keys match the workers'.
+    os.environ.setdefault("JAXSHARP_MARCH_XLA_OPT", "3")
 
 import jax  # noqa: E402
 

@@ -19,6 +19,7 @@ import scipy.linalg as sl
 from helpers import CHEAP_COMPILE
 
 from jaxsharp import rotation
+from jaxsharp._xla import march_jit_kwargs
 from jaxsharp.beam import _dynamics as bd
 from jaxsharp.beam import _model as bm
 from jaxsharp.beam._energy import mass_matrix, tangent_stiffness
@@ -56,8 +57,9 @@ def vibrating_spinning_state(model, settings):
 FREE_ELEMENTS, FREE_REFERENCE = 4, 2
 FREE_SETTINGS = bd.Newmark(free_flying=True, reference_node=FREE_REFERENCE)
 _SEGMENT = 20
+# run 100 times for the 4 s flight: compiled as a march (JAXSHARP_MARCH_XLA_OPT, conftest)
 _march = eqx.filter_jit(lambda model, state, loads, dt, t0, gravity: bd.simulate(
-    model, state, loads, dt, _SEGMENT, FREE_SETTINGS, gravity, t0))
+    model, state, loads, dt, _SEGMENT, FREE_SETTINGS, gravity, t0), **march_jit_kwargs())
 
 
 def free_simulate(model, state, loads, dt, n_steps, gravity):

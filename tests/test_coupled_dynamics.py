@@ -10,12 +10,15 @@ made second order in 1/M (commit 5cbff0d) the pitching moment carried a first-or
 about 0.9 / M, and with M = 4 this march grew already at 12-24 m/s.
 """
 
+import functools
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import CHEAP_COMPILE
 
+from jaxsharp._xla import march_jit_kwargs
 from jaxsharp.cases import patil_wing
 from jaxsharp.coupled import (
     CoupledSettings,
@@ -46,7 +49,8 @@ def _march(model, u, n_steps, n_subiterations):
     return coupled_simulate(model, s0, dt, n_steps, settings, u_inf_a=u_inf, throw=False)
 
 
-@eqx.filter_jit
+# two 480-step marches: compiled as a march (JAXSHARP_MARCH_XLA_OPT, conftest)
+@functools.partial(eqx.filter_jit, **march_jit_kwargs())
 def _weak(model, u):
     return _march(model, u, N_STEPS, 0).outputs
 

@@ -5,7 +5,12 @@ import os
 import subprocess
 import sys
 
-from jaxsharp._xla import FLAG, configure_xla_flags
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import pytest
+
+from jaxsharp._xla import FLAG, configure_xla_flags, march_jit_kwargs
 
 
 def test_flag_added_to_empty_and_to_existing_flags():
@@ -24,6 +29,28 @@ def test_users_choice_and_off_switch_are_kept():
     for off in ("0", "false", "No", " off "):
         env = {"JAXSHARP_XLA_FLAGS": off}
         assert not configure_xla_flags(env) and "XLA_FLAGS" not in env
+
+
+def test_march_compile_level():
+    """JAXSHARP_MARCH_XLA_OPT: unset, a march compiles like any program (no options); a level
+    gives its compiler options, which change the speed of the program, not its result."""
+    assert march_jit_kwargs({}) == {} and march_jit_kwargs({"JAXSHARP_MARCH_XLA_OPT": " "}) == {}
+    assert march_jit_kwargs({"JAXSHARP_MARCH_XLA_OPT": "3"}) == {"compiler_options": {
+        "xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False}}
+    assert march_jit_kwargs({"JAXSHARP_MARCH_XLA_OPT": "0"})["compiler_options"][
+        "xla_llvm_disable_expensive_passes"]
+    for bad in ("4", "fast", "-1"):
+        with pytest.raises(ValueError, match="JAXSHARP_MARCH_XLA_OPT"):
+            march_jit_kwargs({"JAXSHARP_MARCH_XLA_OPT": bad})
+
+    def march(x):
+        return jax.lax.scan(lambda c, _: (jnp.sin(c) @ c * 0.5, None), x, None, length=50)[0]
+
+    x = jnp.linspace(0.1, 0.9, 9).reshape(3, 3)
+    plain = eqx.filter_jit(march)(x)
+    for level in ("0", "3"):
+        kw = march_jit_kwargs({"JAXSHARP_MARCH_XLA_OPT": level})
+        assert jnp.allclose(eqx.filter_jit(march, **kw)(x), plain, rtol=1e-13, atol=0)
 
 
 _CHILD = """

@@ -26,6 +26,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from .._jit import strong_floats
+from .._xla import march_jit_kwargs
 from ..beam import DynamicState, Newmark
 from ..uvlm import PrescribedWake, UVLMState, WakeConvection
 from ._dynamics import (
@@ -526,5 +527,7 @@ def _march(system, state0, xs: Inputs, controller, gust, *, n_steps: int,
 
 
 # the one compiled program; ``eqx.debug.get_num_traces(simulate.jitted)`` counts its traces
-_simulate = eqx.filter_jit(eqx.debug.assert_max_traces(_march, max_traces=None))
+# (compiled at JAXSHARP_MARCH_XLA_OPT's level when it is set: jaxsharp._xla.march_jit_kwargs)
+_simulate = eqx.filter_jit(eqx.debug.assert_max_traces(_march, max_traces=None),
+                           **march_jit_kwargs())
 simulate.jitted = _simulate
