@@ -680,3 +680,70 @@ def test_elevator_altitude_hold_through_thermal(hale_gust):
     assert abs(alt3 - fig["alt_m"][1]) < 0.01 * fig["alt_m"][1]
     assert dv3 < 0.95 * dv and abs(h3_end) < 0.85 * abs(h_end)
     assert thrust < 2.2 and float(jnp.max(jnp.abs(cl3.commands[:, 0]))) <= LIMIT
+
+
+@pytest.mark.slow
+def test_throttle_loop_nonlinear_march(hale_gust):
+    """The 3 x 3 law of the thermal test (altitude, pitch, flight speed -> elevator and both
+    propellers' thrust) in the nonlinear march (PIDController with 'thrust[p]' channels)
+    against the linear closed loop, at small amplitude: a 0.2 m/s updraft of 40 m radius, its
+    axis 60 m ahead on the flight path, 200 steps (6.7 s).
+
+    Measured (53.7 s for the march, compile included, load 4): peaks nonlinear / linear
+    altitude 0.1626 / 0.1609 m, pitch 0.3172 / 0.3145 deg, v_a[0] 0.0566 / 0.0565 m/s, root
+    bending moment 44.09 / 42.76 N m, elevator 0.810 / 0.784 deg, thrust 0.1308 / 0.1313 N per
+    propeller; the largest history differences 2.20 / 2.04 / 1.60 / 3.86 / 4.98 / 1.13 % of the
+    linear peaks. Those are the linear model's (its frozen 12-row wake and its altitude state
+    integrating vz_g, against the march's wake and flight path: the P law's check shows 1.76 %
+    on the peak RBM), not the amplitude's: at a quarter of it (0.05 m/s) 2.09 / 2.05 / 1.55 /
+    3.74 / 4.57 / 1.06 %. The tolerances are about twice them."""
+    from jaxsharp.control import PIDController
+    from jaxsharp.coupled import CoupledSystem, simulate
+    from jaxsharp.encounter._response import _nonlinear_response
+    from jaxsharp.gust import Updraft
+
+    g, _ = hale_gust
+    n = 200
+    v = np.asarray(g.velocity_g)
+    field = Updraft(0.2, 40.0, centre_g=60.0 * v / np.linalg.norm(v))
+    sens3 = ("altitude", "pitch", "v_a[0]")
+    act3 = ("controls[elevator]", "thrust[0]", "thrust[1]")
+    kp = jnp.array([[-0.05, -2.0, 0.0], [0.2, 0.0, -2.0], [0.2, 0.0, -2.0]])
+    pid3 = PID(kp, 0.0, jnp.zeros((3, 3)).at[0, 0].set(-0.1), Tf=0.1)
+    out = ("altitude", "pitch", "v_a[0]", "root_bending_moment")
+    lin = closed_loop_encounter(g, pid3, sens3, act3, field, n, outputs=out)
+    # the same law on the march's outputs: altitude position_g[2] (G z up), pitch euler[1],
+    # v_a[0]; the elevator is control 1 (g.inputs' order), the thrust channels in N
+    elevator = int(g.input_index(("controls[elevator]",))[0])
+    ctrl = PIDController(pid3, [("position_g", 2), ("euler", 1), ("v_a", 0)],
+                         [elevator, "thrust[0]", "thrust[1]"], float(g.dt))
+    model = hale(**MESH)
+    sol = trim(model, jnp.asarray(U))
+    system = CoupledSystem(model, float(g.dt), m_wake=12)
+    s0 = system.init_trimmed(sol, U)
+    t = time.perf_counter()
+    res = simulate(system, s0, n, controller=ctrl, gust=field)
+    wall = time.perf_counter() - t
+    nl = _nonlinear_response(model, s0.outputs, res.outputs, g.dt, out)
+    thrust_nl = np.asarray(res.outputs.thrust - s0.thrust[None])
+    elev_nl = np.asarray(res.outputs.controls[:, elevator] - s0.controls[elevator])
+    u_lin = np.asarray(lin.commands)
+    def row(a_, b_):
+        a_, b_ = np.asarray(a_), np.asarray(b_)
+        return (float(np.max(np.abs(a_))), float(np.max(np.abs(b_))),
+                float(np.max(np.abs(a_ - b_)) / np.max(np.abs(b_))))
+
+    rows = {s: row(nl[s], lin[s]) for s in out}
+    rows["elevator"] = row(elev_nl, u_lin[:, 0])
+    rows["thrust"] = row(thrust_nl, u_lin[:, 1:])
+    print(f"nonlinear march with the throttle loop: {wall:.1f} s")
+    for k, (p_nl, p_l, d) in rows.items():
+        print(f"{k}: peak nonlinear {p_nl:.5g}, linear {p_l:.5g}; max history difference "
+              f"{100 * d:.2f} % of the linear peak")
+    tol = {"altitude": 0.05, "pitch": 0.05, "v_a[0]": 0.05, "root_bending_moment": 0.08,
+           "elevator": 0.1, "thrust": 0.05}
+    # both propellers get the same command (the law is symmetric), the thrust moves
+    np.testing.assert_allclose(thrust_nl[:, 0], thrust_nl[:, 1], rtol=1e-9, atol=1e-12)
+    assert rows["thrust"][1] > 0.02
+    for k, (_, _, d) in rows.items():
+        assert d < tol[k], k

@@ -195,11 +195,11 @@ def test_value_checks_skipped_for_tracers():
 # ------------------------------------------------------------------------------------------------
 
 
-def _outputs(rng, n_controls=3):
+def _outputs(rng, n_controls=3, n_thrust=1):
     r = lambda *s: jnp.asarray(rng.standard_normal(s))  # noqa: E731
     return CoupledOutputs(r(), r(3), r(3), r(3), r(3), r(4, 6), r(), r(3), r(3), r(3), r(),
-                          jnp.zeros(n_controls), jnp.zeros(1), jnp.asarray(0), jnp.asarray(3),
-                          r())
+                          jnp.zeros(n_controls), jnp.zeros(n_thrust), jnp.asarray(0),
+                          jnp.asarray(3), r())
 
 
 @pytest.mark.parametrize("lag, filtered", [(0.0, False), (0.08, False), (0.08, True)])
@@ -226,6 +226,41 @@ def test_pid_controller_matches_array_pid(lag, filtered):
         got.append(cmd.controls)
     np.testing.assert_allclose(np.stack(got), want, rtol=1e-13, atol=1e-15)
     assert np.max(np.abs(want)) > 1e-2
+
+
+def test_pid_controller_thrust_channels():
+    """Actuators on 'thrust[p]' channels: the thrust increments (N) M_T p beside the control
+    increments M p; a controller without one leaves the thrust to the march (None)."""
+    rng = np.random.default_rng(7)
+    pid = PID(rng.standard_normal((2, 2)), 0.0, 0.01 * rng.standard_normal((2, 2)), Tf=0.03)
+    both = (("thrust[0]", 1.0), ("thrust[1]", 1.0))
+    ctrl = PIDController(pid, ["lift", ("w_a", 1)], [both, ((1, 1.0), ("thrust[1]", -0.5))], DT,
+                         lag=0.05)
+    outs = [_outputs(rng, n_thrust=2) for _ in range(5)]
+    ys = np.array([[o.lift, o.w_a[1]] for o in outs])
+    u = run(pid, ys - ys[0])
+    p, pos = np.zeros_like(u), np.zeros(2)
+    for k in range(len(u)):
+        pos = (0.05 * pos + DT * u[k]) / (0.05 + DT)
+        p[k] = pos
+    cstate = ctrl.init(outs[0])
+    controls, thrust = [], []
+    for k, o in enumerate(outs):
+        cmd, cstate = ctrl(k * DT, o, cstate)
+        controls.append(cmd.controls)
+        thrust.append(cmd.thrust)
+    np.testing.assert_allclose(np.stack(controls), np.stack([0 * p[:, 0], p[:, 1], 0 * p[:, 0]],
+                                                            1), rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(np.stack(thrust), np.stack([p[:, 0], p[:, 0] - 0.5 * p[:, 1]], 1),
+                               rtol=1e-13, atol=1e-15)
+    assert np.max(np.abs(p)) > 1e-2
+    plain = PIDController(PID(1.0), ["lift"], [1], DT)
+    assert plain(0.0, outs[1], plain.init(outs[0]))[0].thrust is None
+    with pytest.raises(ValueError, match="'thrust\\[2\\]' out of range: the model has 2"):
+        bad = PIDController(PID(1.0), ["lift"], ["thrust[2]"], DT)
+        bad(0.0, outs[1], bad.init(outs[0]))
+    with pytest.raises(ValueError, match="a channel is a control index"):
+        PIDController(PID(1.0), ["lift"], ["thrust(0)"], DT)
 
 
 def test_pid_controller_setpoint_and_errors():

@@ -27,6 +27,7 @@ at the steady state of the initial measurement (:meth:`PID.init`).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -234,10 +235,23 @@ def _sensor_spec(spec) -> tuple[str, tuple[int, ...]]:
     return str(field), tuple(int(i) for i in index)
 
 
-def _actuator_spec(spec) -> tuple[tuple[int, float], ...]:
-    if isinstance(spec, int | np.integer):
-        return ((int(spec), 1.0),)
-    return tuple((int(c), float(s)) for c, s in spec)
+_THRUST = re.compile(r"thrust\[(\d+)\]")
+
+
+def _channel(c) -> int | str:
+    """A control index (int), or a thrust channel ``'thrust[p]'`` (kept as that string)."""
+    if isinstance(c, str):
+        if not _THRUST.fullmatch(c):
+            raise ValueError(f"PIDController.actuators: a channel is a control index (int) or "
+                             f"'thrust[p]' (propeller p), got '{c}'.")
+        return c
+    return int(c)
+
+
+def _actuator_spec(spec) -> tuple[tuple[int | str, float], ...]:
+    if isinstance(spec, int | np.integer | str):
+        return ((_channel(spec), 1.0),)
+    return tuple((_channel(c), float(s)) for c, s in spec)
 
 
 class PIDControllerState(eqx.Module):
@@ -257,11 +271,14 @@ class PIDController(AbstractController):
       :class:`~jaxsharp.coupled.CoupledOutputs` field and its component, e.g.
       ``("root_moment_b", (1,))`` (root bending about y_b, N m), ``("w_a", (1,))`` (pitch rate,
       rad/s), ``"tip_deflection"`` (m; a bare name is index ``()``).
-    - ``actuators`` (static): one per PID output, a control index, or ``((channel, sign),
-      ...)`` for an actuator driving several channels (e.g. ``((0, 1.0), (3, -1.0))``).
+    - ``actuators`` (static): one per PID output, a channel, or ``((channel, sign), ...)`` for
+      an actuator driving several channels (e.g. ``((0, 1.0), (3, -1.0))``). A channel is a
+      control index (its command in rad) or ``'thrust[p]'``, propeller ``p``'s thrust (N,
+      added to the trim thrust the march holds; e.g. ``(("thrust[0]", 1.0), ("thrust[1]",
+      1.0))`` for both propellers together).
       Sign convention: a positive command is the control's positive deflection (rad; trailing
       edge down for flaps and ailerons; the hale's aileron channel puts the starboard trailing
-      edge down).
+      edge down), or more thrust.
     - ``dt`` () s: the march's time step (a leaf; must equal the system's).
     - ``lag`` (n_a,) s: first-order actuator lag, backward Euler ``p_k = (lag p_{k-1} + dt u_k)
       / (lag + dt)`` on the limited command (0 = none, ``p_k = u_k``); the commands are the
@@ -275,7 +292,7 @@ class PIDController(AbstractController):
     dt: Float[Array, ""]
     lag: Float[Array, " n_a"]
     sensors: tuple[tuple[str, tuple[int, ...]], ...] = eqx.field(static=True)
-    actuators: tuple[tuple[tuple[int, float], ...], ...] = eqx.field(static=True)
+    actuators: tuple[tuple[tuple[int | str, float], ...], ...] = eqx.field(static=True)
     absolute: bool = eqx.field(static=True)
 
     def __init__(self, pid: PID, sensors: Sequence, actuators: Sequence, dt, *, lag=0.0,
@@ -303,7 +320,7 @@ class PIDController(AbstractController):
                 raise ValueError(f"PIDController.sensors: '{field}' is not a CoupledOutputs "
                                  f"field; known: {', '.join(CoupledOutputs.__dataclass_fields__)}.")
         for a in self.actuators:
-            if not a or any(c < 0 for c, _ in a):
+            if not a or any(isinstance(c, int) and c < 0 for c, _ in a):
                 raise ValueError(f"PIDController.actuators: channels must be >= 0, got {a}.")
         if self.dt.shape != ():
             raise ValueError(f"PIDController.dt must be a scalar (s), got shape {self.dt.shape}.")
@@ -333,10 +350,32 @@ class PIDController(AbstractController):
         m = np.zeros((n_controls, self.pid.n_actuators))
         for i, a in enumerate(self.actuators):
             for c, s in a:
+                if isinstance(c, str):
+                    continue
                 if c >= n_controls:
                     raise ValueError(f"PIDController.actuators: channel {c} out of range: the "
                                      f"model has {n_controls} controls.")
                 m[c, i] += s
+        return m
+
+    @property
+    def drives_thrust(self) -> bool:
+        """Whether an actuator drives a ``'thrust[p]'`` channel."""
+        return any(isinstance(c, str) for a in self.actuators for c, _ in a)
+
+    def thrust_mixing(self, n_thrust: int) -> np.ndarray:
+        """``M_T`` (n_thrust, n_a): thrust increments ``M_T p`` (N) from the actuator
+        commands."""
+        m = np.zeros((n_thrust, self.pid.n_actuators))
+        for i, a in enumerate(self.actuators):
+            for c, s in a:
+                if not isinstance(c, str):
+                    continue
+                p = int(_THRUST.fullmatch(c).group(1))
+                if p >= n_thrust:
+                    raise ValueError(f"PIDController.actuators: '{c}' out of range: the model "
+                                     f"has {n_thrust} propellers.")
+                m[p, i] += s
         return m
 
     def init(self, outputs0: CoupledOutputs) -> PIDControllerState:
@@ -349,4 +388,7 @@ class PIDController(AbstractController):
         u, pstate = self.pid.step(self.measure(outputs) - cstate.reference, cstate.pid, self.dt)
         position = (self.lag * cstate.position + self.dt * u) / (self.lag + self.dt)
         controls = jnp.asarray(self.mixing(outputs.controls.shape[-1])) @ position
-        return Inputs(controls=controls), PIDControllerState(pstate, cstate.reference, position)
+        thrust = (jnp.asarray(self.thrust_mixing(outputs.thrust.shape[-1])) @ position
+                  if self.drives_thrust else None)
+        return (Inputs(controls=controls, thrust=thrust),
+                PIDControllerState(pstate, cstate.reference, position))
