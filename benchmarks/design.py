@@ -21,9 +21,10 @@ constraints (:class:`jaxsharp.design.GLADesign`: RBM -> aileron_sym P law, the g
 variable; gust, aileron and closed-loop eigenvalue constraints) at a gain of -0.1 x 10 deg /
 bound. An evaluation is the re-trim, the linearization and the marches (the model's cache
 emptied before each call); the gradient is what SLSQP asks for after that evaluation: the
-trim's tangent (``jax.jacfwd``, implicit function theorem), per structural variable a ``jax.jvp``
-of the linearization at the held trim and two linearizations (the central difference along the
-trim's tangent), the forward-mode measures, and the gain's ``jax.jacfwd``. ``--full`` adds the
+trim's tangent (``jax.jacfwd``, implicit function theorem), per structural variable four
+linearizations (central differences of steps 1e-2 and 5e-3 along the design direction and the
+trim's tangent, Richardson-extrapolated), the forward-mode measures, and the gain's
+``jax.jacfwd``. ``--full`` adds the
 two gust-constrained optimisations (structure only from the baseline, then the joint design
 from the structure-only optimum with the loop open): 49 s and 185 s with their programs in the
 compilation cache (2 cores, ``--no-flutter``), minutes more when they compile.

@@ -462,20 +462,44 @@ def test_gust_settings_validate():
 # ------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.slow  # the jvp of the aircraft linearization at a held operating point: ~4 min
+@pytest.mark.slow  # re-trims and re-linearizes the small aircraft ~90 times: minutes
 def test_gust_constraints_gradient_matches_fd(aircraft, spar):
     """The gust constraints (open loop, and closed by a P law from the root bending moment to
-    aileron_sym: gust, aileron and eigenvalue-line constraints) at a tapered design: the
-    structure's derivative (jvp of the linearization at the held trim + the trim's IFT tangent
-    through a central difference of the linearization, module jaxsharp.design._gust) and the
-    gain's (jax.jacfwd) against central differences of the whole chain (re-trim, re-linearize,
-    march; step 1e-3 in ln t: the linear model's gust peaks carry ~1e-8 round-off, so smaller
-    steps are noisier), each row against its largest FD entry. Measured (-n0, 2 cores): open
-    loop 1.9e-4; closed loop gust 1.7e-4, aileron 1.5e-4, eigenvalue line 2.1e-3; the gain's
-    derivative 8.9e-7 (139 s on a warm compilation cache). The eigenvalue row is the noisiest:
-    both differences (the chain's, and the one along the trim's tangent inside the gradient)
-    move its entries by 0.2-2 % between steps 3e-4 and 3e-3 (measured; likely the
-    linearization's round-off amplified in the slow modes' Re s = ln|z| / dt), hence its 5e-3."""
+    aileron_sym: gust, aileron and eigenvalue-line constraints) at a tapered design. The
+    structure's derivative (module jaxsharp.design._gust): the linearization differenced along
+    the design direction and the trim's exact tangent, Richardson-extrapolated from steps
+    1e-2 and 5e-3 (O(h^4)), then jax forward mode through the measures; the gain's by
+    jax.jacfwd. Checked against the chain (re-trim, re-linearize, march):
+
+    - gust and aileron rows: fourth-order central differences (5 points) at h = 2e-2. Step
+      study (scratch runs, the same calls): along the line a central difference is 1.6e-2 /
+      4.0e-3 off at h = 1e-2 / 5e-3 (the h^2 law), the extrapolation 1.0e-4 / 5.7e-6 from
+      steps (2e-2, 1e-2) / (1e-2, 5e-3) (17.5x: the h^4 law), and a third level (2e-2, 1e-2,
+      5e-3) moves it by 1.1e-6; the old split (held-trim jvp + one central difference at 1e-3)
+      was 2e-4 off. The chain's fourth-order differences agree among h = 5e-3, 1e-2, 2e-2 and
+      4e-2 to 2.5e-6..5.8e-6: the constraints carry ~1e-8 of round-off (measured below: the
+      scatter of 9 values 1e-7 apart about their line, 8.7e-9 closed loop, 1.7e-8 open), so
+      no difference of the chain resolves 1e-6 relative. Measured: 5.7e-6 (open loop), 5.1e-6
+      / 4.7e-6 (gust / aileron, closed loop), each row against its largest entry; the central
+      differences at h = 1e-3, 1.5e-5 / 1.4e-5 / 1.3e-5. Asserted 2e-5.
+    - the eigenvalue-line row (KS of Re s of the resolved non-neutral closed-loop
+      eigenvalues): the phugoid (-0.0054 +- 0.273i 1/s, eigenvalue condition number 61) sets
+      it, the wing's under-resolved in-plane mode (-0.0093 + 24.6i 1/s here, condition number
+      800) is 0.004 1/s below and rises 0.65 1/s per unit of the root web's ln t, so it takes
+      over at -5e-3 in that variable: chain differences with steps >= 5e-3 straddle the KS's
+      switch (measured: 0.97 at 5e-3, 67 at 1e-2 against 0.544), and smaller steps meet the
+      eigenvalues' round-off (the row scatters by 1.6e-6, Re s by 3e-9 1/s), so that row's
+      central differences (h = 1e-3) are good to ~1e-3: measured 4.9e-4, asserted 5e-3. Its
+      exact check instead: the row's derivative along each tangent against first-order
+      eigenvalue perturbation with LAPACK's left and right eigenvectors (dz = w^H dA v / w^H v,
+      the KS's softmax weights): measured 5.5e-10, asserted 1e-7.
+    - the march's forward mode against its reverse mode (jax.grad of the open-loop row dotted
+      with the tangents): 1.2e-15, asserted 1e-10; the gain's derivative against central
+      differences: 7.3e-7, asserted 1e-5.
+    """
+    import scipy.linalg
+
+    from jaxsharp.control import PID, closed_loop_matrix
     from jaxsharp.design import GLADesign, GustConstraint, GustLoads, gust_measures
     from jaxsharp.design._gust import _fields, split_model
 
@@ -492,70 +516,130 @@ def test_gust_constraints_gradient_matches_fd(aircraft, spar):
                              np.deg2rad(gla.limit_deg), gla.sigma_max, gla.rho_eig,
                              gla.actuator if joint else None, ("Kp",))[0]
 
-    def c(x, kp, joint):
-        return np.asarray(measures(*split_model(loads.model(x)), kp, joint))
+    def c(x, joint):
+        return np.asarray(measures(*split_model(loads.model(x)), kp0, joint))
 
     gd, rest = split_model(loads.model(x0))
     tangents = loads.tangents(x0)
-    h = 1e-3
+    jac = {joint: np.stack([np.asarray(jax.jvp(lambda a: measures(a, rest, kp0, joint), (gd,),
+                                               (t,))[1]) for t in tangents], 1)
+           for joint in (False, True)}
+    # the chain's fourth-order differences (gust, aileron rows) and central ones (all rows)
+    h4, h2 = 2e-2, 1e-3
+    fd4, fd2 = {False: [], True: []}, {False: [], True: []}
+    for e in np.eye(4):
+        for joint in (False, True):
+            f = {k: c(x0 + k * h4 * e, joint) for k in (-2, -1, 1, 2)}
+            fd4[joint].append((8 * (f[1] - f[-1]) - (f[2] - f[-2])) / (12 * h4))
+            fd2[joint].append((c(x0 + h2 * e, joint) - c(x0 - h2 * e, joint)) / (2 * h2))
+    fd4 = {k: np.stack(v, 1) for k, v in fd4.items()}
+    fd2 = {k: np.stack(v, 1) for k, v in fd2.items()}
     for joint in (False, True):
-        jac = np.stack([np.asarray(jax.jvp(lambda a: measures(a, rest, kp0, joint), (gd,),
-                                           (t,))[1]) for t in tangents], 1)
-        fd = np.stack([(c(x0 + h * e, kp0, joint) - c(x0 - h * e, kp0, joint)) / (2 * h)
-                       for e in np.eye(4)], 1)
-        err = np.max(np.abs(jac - fd), 1) / np.max(np.abs(fd), 1)
-        print(f"gust constraints (joint={joint}) d/dx {jac.tolist()}; FD {fd.tolist()}; "
-              f"error per row {err.tolist()}")
-        assert np.all(np.isfinite(jac))
-        assert np.all(err[:2] < 1e-3) and (not joint or err[2] < 5e-3), err
+        err4 = np.max(np.abs(jac[joint] - fd4[joint]), 1) / np.max(np.abs(fd4[joint]), 1)
+        err2 = np.max(np.abs(jac[joint] - fd2[joint]), 1) / np.max(np.abs(fd2[joint]), 1)
+        print(f"gust constraints (joint={joint}) d/dx {jac[joint].tolist()}; 4th-order FD "
+              f"(h {h4}) {fd4[joint].tolist()}, error per row {err4.tolist()}; central "
+              f"(h {h2}) error per row {err2.tolist()}")
+        assert np.all(np.isfinite(jac[joint]))
+        assert np.all(err4[:2] < 2e-5), err4
+        assert not joint or err2[2] < 5e-3, err2
+    # the round-off floor: the scatter of the constraints 1e-7 apart about their line
+    ks_ = np.arange(-4, 5)
+    vals = np.array([c(x0 + k * 1e-7 * np.eye(4)[0], True) for k in ks_])
+    scatter = [float(np.std(vals[:, r] - np.polyval(np.polyfit(ks_, vals[:, r], 1), ks_)))
+               for r in range(3)]
+    print(f"constraint round-off (scatter about the line, 1e-7 steps): {scatter}")
+    assert scatter[0] < 1e-7 and scatter[2] < 1e-5
+    # the eigenvalue row against first-order eigenvalue perturbation (LAPACK's vectors)
+    act = (f"controls[{gla.actuator}]",)
+
+    def a_cl(gd_):
+        return closed_loop_matrix(eqx.combine(gd_, rest), PID(kp0[0], 0.0),
+                                  ("root_bending_moment",), act,
+                                  structure=((False,), (False,), (False,)))
+
+    dt, sig = float(rest.dt), abs(gla.sigma_max)
+    z, vl, vr = scipy.linalg.eig(np.asarray(a_cl(gd)), left=True, right=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.log(z.astype(complex)) / dt
+    keep = (np.abs(s.imag) <= 0.5 * np.pi / dt) & (np.abs(s) >= 1e-3)
+    wts = np.exp(gla.rho_eig * sig * (s.real[keep] / sig - np.max(s.real[keep] / sig)))
+    wts /= wts.sum()
+    pert = []
+    for t in tangents:
+        da = np.asarray(jax.jvp(a_cl, (gd,), (t,))[1])
+        dz = (np.einsum("ij,ij->j", vl.conj(), da @ vr) / np.einsum("ij,ij->j", vl.conj(), vr))
+        with np.errstate(divide="ignore", invalid="ignore"):  # z = 0 ones are not kept
+            pert.append(-np.sum(wts * np.real(dz / z)[keep] / dt) / sig)
+    err_p = np.max(np.abs(jac[True][2] - pert)) / np.max(np.abs(pert))
+    print(f"eigenvalue row {jac[True][2].tolist()}; by eigenvalue perturbation {pert}; "
+          f"error {err_p:.2e}")
+    assert err_p < 1e-7
+    # the march: forward mode against reverse mode (open loop)
+    grad = jax.grad(lambda a: measures(a, rest, kp0, False)[0])(gd)
+    rev = [sum(float(jnp.vdot(g_, t_)) for g_, t_ in zip(jax.tree_util.tree_leaves(grad),
+                                                         jax.tree_util.tree_leaves(t),
+                                                         strict=True)) for t in tangents]
+    err_r = np.max(np.abs(jac[False][0] - rev)) / np.max(np.abs(rev))
+    print(f"open loop forward {jac[False][0].tolist()}, reverse {rev}; error {err_r:.2e}")
+    assert err_r < 1e-10
     dk = np.asarray(jax.jacfwd(lambda k: measures(gd, rest, k, True))(kp0))[:, 0]
     hk = 1e-3 * float(kp0[0])
-    fdk = (c(x0, kp0 + hk, True) - c(x0, kp0 - hk, True)) / (2 * hk)
+    fdk = (np.asarray(measures(gd, rest, kp0 + hk, True))
+           - np.asarray(measures(gd, rest, kp0 - hk, True))) / (2 * hk)  # the trim: no gain
     err_k = np.max(np.abs(dk - fdk)) / np.max(np.abs(fdk))
     print(f"d/dKp {dk}; FD {fdk}; error {err_k:.2e}")
     assert err_k < 1e-5
     # a thicker root skin raises the gust peak (less margin); a more negative gain (the
     # alleviating sign: e = -dRBM, u = Kp e) lowers it (more margin)
-    assert jac[0, 0] < 0 and dk[0] < 0
+    assert jac[True][0, 0] < 0 and dk[0] < 0
 
 
-@pytest.mark.slow  # two SLSQP runs on the gust constraint: ~5 and ~3 min on 2 cores
+@pytest.mark.slow  # two SLSQP runs on the gust constraint: ~18 min on 2 cores with compiles
 def test_optimize_gust_structure_only_vs_joint(aircraft, spar):
-    """Issue 13's joint design: minimum mass with the peak gust RBM <= 45 N m (baseline 52.5),
-    divergence and tip deflection <= 4 m: structure only, then with the RBM -> aileron_sym gain
-    a design variable too (aileron <= 10 deg, every resolved non-neutral closed-loop eigenvalue
-    left of -0.002 1/s), started from the structure-only optimum with the loop open. That start
-    is not feasible for the joint problem: the open-loop aircraft of the structure-only optimum
-    has an eigenvalue at Re s = +0.11 1/s, so the eigenvalue line is a requirement the
-    structure-only design does not meet, and the joint optimum is not lighter. Measured (-n0, 2
-    cores; wall times with compiles, then on a warm compilation cache): structure only 17.338 ->
-    16.552 kg (tip and gust active, 15 iterations, 306 / 86 s); joint 16.620 kg (gust and
-    eigenvalue line active, Kp -1.35e-4 rad/(N m), aileron 0.35 deg; the 25-iteration cap, the
-    KS of Re s 3e-5 |sigma| past the line, its max -0.00214 1/s; 181 / 165 s), the same local
-    optimum as from the baseline (16.620 kg)."""
+    """Issue 13's joint design: minimum mass with the peak gust RBM <= 45 N m, divergence and
+    tip deflection <= 4 m: structure only, then with the RBM -> aileron_sym gain a design
+    variable too (aileron <= 10 deg, every resolved non-neutral closed-loop eigenvalue left of
+    -0.002 1/s), started from the structure-only optimum with the loop open. The gust model
+    steps twice per chordwise panel (dt = c / (2 U), 16 wake rows: the same 8 chords), which
+    resolves the wing's antisymmetric in-plane bending mode (20 rad/s) that dt = c / U put at
+    Re s = +0.11 1/s at the structure-only optimum, so that optimum is a feasible joint start.
+    Measured (-n0, 2 loaded cores; a scratch run of the same calls and this test, equal):
+    baseline 17.338 kg, gust peak 51.56 N m; structure only 15.720 kg (-9.3 %) in 16 SLSQP
+    iterations, converged, tip deflection and gust bound active (peak 44.71 N m, KS 45.00),
+    its open loop's largest resolved non-neutral Re s -0.00364 1/s (inside the line); joint
+    9.930 kg (-36.8 % against structure only) in 8 iterations, converged, tip deflection,
+    eigenvalue line (largest Re s -0.00214 1/s) and minimum gauge active, the gust bound not
+    (peak 41.91 N m): Kp -2.574e-4 rad/(N m), 0.62 deg of aileron. 815 s and 225 s alone with
+    their compiles; 290 s and 128 s in pytest after the gradient test above. The alleviation
+    takes the gust bound off the structure: the joint optimum is the deflection-bound design
+    but for the eigenvalue line."""
     from jaxsharp.design import GLADesign, GustConstraint, optimize
 
     wing = clamped_hale_wing(n_elements=4, m_chordwise=1)
-    gla = GLADesign()
+    gla, max_iter = GLADesign(), 40
     kw = dict(u_inf=HALE_SPEED, flutter=False, tip_deflection_max=4.0, min_gauge_m=3e-4,
-              max_iter=25, gust=GustConstraint(45.0))
+              max_iter=max_iter, gust=GustConstraint(45.0, steps_per_panel=2, m_wake=16))
     s = optimize(aircraft, wing, spar, hale_baseline_design(2), **kw)
     j = optimize(aircraft, wing, spar, s.design, gla=gla, **kw)
     for r in (s, j):
         print({k: v for k, v in r.as_dict().items() if k != "history"})
-    _check_feasible_optimum(s, 4.0)
-    assert s.responses["gust_peak_n_m"] <= 45.0 * (1 + 1e-6)
+    print(f"structure only {s.wing_mass_kg:.4f} kg ({s.n_iterations} iterations, "
+          f"{s.wall_s:.0f} s), joint {j.wing_mass_kg:.4f} kg ({j.n_iterations} iterations, "
+          f"{j.wall_s:.0f} s; {j.message}), open-loop start Re s "
+          f"{j.baseline_responses['loop_max_real_1_s']:.5f} 1/s")
+    # both converged (SLSQP's test, not the iteration cap) and feasible
+    for r in (s, j):
+        _check_feasible_optimum(r, 4.0)
+        assert r.n_iterations < max_iter
+        assert r.responses["gust_peak_n_m"] <= 45.0 * (1 + 1e-6)
     assert "gust_rbm" in s.active and "tip_deflection" in s.active
-    # the joint start (the structure-only optimum, loop open) violates the eigenvalue line
-    assert j.baseline_responses["loop_max_real_1_s"] > gla.sigma_max
+    # the joint start (the structure-only optimum, loop open) is inside the eigenvalue line
+    assert j.baseline_responses["loop_max_real_1_s"] < gla.sigma_max
     assert j.baseline_wing_mass_kg == pytest.approx(s.wing_mass_kg, rel=1e-12)
-    # the joint optimum: feasible (to the SLSQP tolerance), lighter than the uniform baseline
-    assert all(v >= -1e-4 for v in j.constraints.values()), j.constraints
-    assert j.responses["gust_peak_n_m"] <= 45.0 * (1 + 1e-4)
     assert j.responses["aileron_peak_deg"] <= 10.0
     assert j.responses["loop_max_real_1_s"] <= gla.sigma_max * (1 - 1e-3)
-    assert j.wing_mass_kg < s.baseline_wing_mass_kg
     assert j.responses["gains"]["Kp"] < 0  # the alleviating sign
-    print(f"structure only {s.wing_mass_kg:.4f} kg ({s.wall_s:.0f} s), joint "
-          f"{j.wing_mass_kg:.4f} kg ({j.wall_s:.0f} s; {j.message}), open-loop start Re s "
-          f"{j.baseline_responses['loop_max_real_1_s']:.4f} 1/s")
+    # what the joint design buys: measured 36.8 % lighter, the gust bound no longer active
+    assert j.wing_mass_kg < 0.7 * s.wing_mass_kg
+    assert "tip_deflection" in j.active and "gust_rbm" not in j.active

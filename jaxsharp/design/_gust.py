@@ -17,15 +17,21 @@ Nyquist frequency) and non-neutral (``|s| >= 1e-3`` 1/s: heading and altitude st
 
 Derivatives with respect to the design (:meth:`GustLoads.tangents`): the linear model
 ``G(p, op(p))`` depends on the design ``p`` through the structure and through the trimmed
-operating point ``op`` (state, alpha, elevator, thrust). ``dG/dp = dG/dp|_op + dG/dop op'(p)``:
-the first term by ``jax.jvp`` of the linearization with the operating point held (the jvp
-reaches the beam's stiffness and mass only: one compile of ~4 min on 2 cores), ``op'(p)`` by the
-trim's implicit function theorem (``jax.jacfwd``), and ``dG/dop op'`` by a central difference of
-the linearization along that exact tangent (step ``fd_step``). The last term is not autodiff:
-its jvp differentiates the UVLM's geometry twice, a compile that did not finish in 25 min (and
-ran out of memory) on the small mesh. The measures' derivatives in ``G`` and the gains are jax
-(forward mode through the march and ``eigvals``). The total is checked against central
-differences of the whole chain in tests/test_design.py.
+operating point ``op`` (state, alpha, elevator, thrust), whose tangent ``op'(p)`` is exact (the
+trim's implicit function theorem, ``jax.jacfwd``). ``dG/dp e_i`` is the derivative of the
+linearization along the line ``(p + h e_i, op + h op' e_i)``, by a Richardson extrapolation of
+two central differences (steps ``fd_step`` and ``fd_step / 2``: ``(4 D(h/2) - D(h)) / 3``,
+truncation O(h^4)); the measures' derivatives in ``G`` and in the gains are jax (forward mode
+through the march and ``eigvals``). Not autodiff along ``op'``: that jvp differentiates the
+UVLM's geometry twice, a compile that did not finish in 25 min (and ran out of memory) on the
+small mesh. One central difference is not enough: off the trimmed equilibrium the
+linearization is strongly nonlinear in the step (its truncation error is 1.6e-2 of the gust
+row's derivative at h = 1e-2, 4e-3 at 5e-3, the h^2 law), while the linear model's round-off
+(~1e-8 of the constraints) rules out small steps; the extrapolation at h = 1e-2 agrees with
+the chain's converged fourth-order differences (re-trim, re-linearize, march) to 5e-6, their
+own scatter (tests/test_design.py has the step study). The earlier split, the held-trim jvp
+of the linearization plus one central difference along ``op'``, was 10 (gust rows) to 330
+(eigenvalue line) times the total in each part, and 2e-4 off at h = 1e-3.
 """
 
 from __future__ import annotations
@@ -51,7 +57,11 @@ class GustConstraint:
     ``intensity`` (m/s; None: 0.01 U), ``n_steps`` steps each (None: the longest gust's passage
     plus 3 s), on the linear model with ``m_wake`` frozen wake rows; KS parameter ``rho`` (on
     values normalised by the bound: conservative by at most ``log(n) / rho``); ``fd_step`` the
-    central difference step along the trim's tangent (module docstring)."""
+    larger step of the extrapolated central differences along the design and the trim's tangent
+    (module docstring); ``steps_per_panel`` the gust model's time steps per chordwise panel
+    (``dt = c / (M U steps_per_panel)``; 2 resolves the small hale's antisymmetric in-plane
+    wing bending mode at 20 rad/s, which one step per panel (``dt = c / U``) puts at Re s =
+    +0.11 1/s; keep the wake length with ``m_wake`` scaled alike)."""
 
     bound_n_m: float
     lengths: tuple = (30.0, 46.0, 70.0)
@@ -59,7 +69,8 @@ class GustConstraint:
     n_steps: int | None = None
     m_wake: int = 8
     rho: float = 200.0
-    fd_step: float = 1e-3
+    fd_step: float = 1e-2
+    steps_per_panel: int = 1
 
     def __post_init__(self):
         if not (np.isfinite(self.bound_n_m) and self.bound_n_m > 0):
@@ -77,6 +88,9 @@ class GustConstraint:
         if int(self.m_wake) < 2 or not self.rho > 0 or not self.fd_step > 0:
             raise ValueError("GustConstraint: need m_wake >= 2, rho > 0 and fd_step > 0; got "
                              f"{self.m_wake}, {self.rho}, {self.fd_step}.")
+        if int(self.steps_per_panel) != self.steps_per_panel or int(self.steps_per_panel) < 1:
+            raise ValueError("GustConstraint: steps_per_panel must be an int >= 1; got "
+                             f"{self.steps_per_panel}.")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,9 +103,12 @@ class GLADesign:
     non-neutral closed-loop eigenvalue left of ``Re s = sigma_max`` (1/s, < 0: a stability
     margin), KS parameter ``rho_eig`` (s). The line is a requirement the structure-only design
     does not have: at zero gains it constrains the open-loop eigenvalues, so a structure-only
-    optimum need not be a feasible joint start (the small hale's at a 45 N m bound has an
-    eigenvalue at Re s = +0.11 1/s, and its joint optimum is 0.4 % heavier;
-    tests/test_design.py)."""
+    optimum need not be a feasible joint start. The small hale's at a 45 N m bound on the gust
+    model of one step per chordwise panel (dt = c / U) has an eigenvalue at Re s = +0.11 1/s,
+    the wing's under-resolved antisymmetric in-plane bending mode; with two steps per panel
+    (:class:`GustConstraint` ``steps_per_panel=2``) that mode is resolved and stable, the
+    start is feasible, and the joint optimum is 36.8 % lighter than structure only
+    (tests/test_design.py)."""
 
     actuator: str = "aileron_sym"
     params: tuple = ("Kp",)
@@ -206,10 +223,12 @@ class GustLoads:
 
     def linear(self, x, sol):
         """The gust model of the structure of ``x`` about the operating point ``sol``."""
+        from ..coupled import panel_dt
         from ..encounter import linear_gust_model
 
         m = apply_design(self.aircraft, self.design0.from_vector(x), self.spar)
-        return linear_gust_model(m, self.u_inf, m_wake=int(self.spec.m_wake),
+        dt = panel_dt(m, self.u_inf) / int(self.spec.steps_per_panel)
+        return linear_gust_model(m, self.u_inf, m_wake=int(self.spec.m_wake), dt=dt,
                                  trim_solution=sol)
 
     def model(self, x):
@@ -230,17 +249,19 @@ class GustLoads:
         h = float(self.spec.fd_step)
         out = []
         for i, e in enumerate(jnp.eye(x.shape[0], dtype=jnp.float64)):
-            _, t_struct = jax.jvp(lambda y: self.linear(y, sol), (x,), (e,))
             v = jax.tree_util.tree_map(lambda d: d[..., i], d_sol)
 
-            def at(sign, v=v):
-                s = eqx.combine(jax.tree_util.tree_map(lambda a, b: a + sign * h * b, dyn, v),
+            def at(step, e=e, v=v):
+                s = eqx.combine(jax.tree_util.tree_map(lambda a, b: a + step * b, dyn, v),
                                 static)
-                return self.linear(x, s)
+                return split_model(self.linear(x + step * e, s))[0]
 
-            gp, gm = split_model(at(1.0))[0], split_model(at(-1.0))[0]
-            t_op = jax.tree_util.tree_map(lambda a, b: (a - b) / (2 * h), gp, gm)
-            t_s = split_model(t_struct)[0]
-            out.append(jax.tree_util.tree_map(lambda a, b: a + b, t_s, t_op))
+            def central(step):
+                gp, gm = at(step), at(-step)
+                return jax.tree_util.tree_map(lambda a, b: (a - b) / (2 * step), gp, gm)
+
+            # Richardson: (4 D(h/2) - D(h)) / 3 cancels the h^2 term (module docstring)
+            out.append(jax.tree_util.tree_map(lambda a, b: (4.0 * b - a) / 3.0, central(h),
+                                              central(0.5 * h)))
         del g
         return out
