@@ -125,15 +125,16 @@ def test_pazy_flutter_undeformed():
 # static aeroelastic tip deflection and twist (slow)
 # ------------------------------------------------------------------------------------------------
 
-# The workshop points the static solve reaches from the undeformed wing. At 50 m/s (5 deg) its
-# Newton iteration does not converge with 4 or 16 load steps (README): the first full step of an
-# increment turns a step of 2-4 % of the semispan into a residual of 2e4-3e5 N in the axially
-# stiff, shear-penalised (GA = 1e9 N) beam, and beyond about 45 m/s equivalent the iterates no
-# longer come back; the coupled tangent at the last converged state is far from singular (no
-# static divergence there).
-_STATIC_POINTS = ((5.0, 10.0), (5.0, 30.0), (7.0, 30.0), (7.0, 40.0))
-# Load increments of the static solve (continuation in the dynamic pressure): the default 4 fail
-# the same way at 7 deg, 30 and 40 m/s; 16 converge at every point here.
+# The workshop points, from the undeformed wing, by adaptive continuation in the load factor
+# (static_continuation; one compiled program: speed and angle are traced arrays). The equal load
+# increments of static_aeroelastic fail at 5 deg / 50 m/s (with 4 or 16 increments): a Newton
+# step is linear in the rotations, and an increment that turns the wing by a few hundredths of a
+# radian leaves a spurious chordwise shear strain of order (flap rotation) x (twist) in the
+# shear-penalised beam (GA = 1e9 N), i.e. residuals of 1e4-1e5 N whose geometric stiffness
+# sends the next steps off (README); the continuation halves such an increment.
+_STATIC_POINTS = ((5.0, 10.0), (5.0, 30.0), (5.0, 50.0), (7.0, 30.0), (7.0, 40.0))
+# Load increments of the previous path (static_aeroelastic) where it converges: 16 (the default
+# 4 fail at 7 deg, 30 and 40 m/s).
 _LOAD_STEPS = 16
 
 
@@ -155,21 +156,20 @@ def _tip_deflection_and_twist(model, q):
 
 @pytest.fixture(scope="module")
 def static_points():
-    """Static equilibria at the workshop points (one compiled program: speed and angle are
-    traced arrays), from the undeformed wing."""
+    """Static equilibria at the workshop points by static_continuation from the undeformed
+    wing: {(alpha_deg, u): (tip %, twist deg, q)}."""
     import jax.numpy as jnp
 
-    from jaxsharp.coupled import static_aeroelastic
+    from jaxsharp.coupled import static_continuation
 
     model = pazy_wing()
     out = {}
     for alpha_deg, u in _STATIC_POINTS:
-        sol = static_aeroelastic(model, jnp.asarray(u, jnp.float64),
-                                 jnp.asarray(np.deg2rad(alpha_deg), jnp.float64),
-                                 n_load_steps=_LOAD_STEPS)
-        out[(alpha_deg, u)] = _tip_deflection_and_twist(model, sol.q)
-        print("pazy static", alpha_deg, u, out[(alpha_deg, u)], int(sol.n_steps),
-              float(sol.residual_norm))
+        sol = static_continuation(model, jnp.asarray(u, jnp.float64),
+                                  jnp.asarray(np.deg2rad(alpha_deg), jnp.float64))
+        out[(alpha_deg, u)] = _tip_deflection_and_twist(model, sol.q) + (np.asarray(sol.q),)
+        print("pazy static", alpha_deg, u, out[(alpha_deg, u)][:2], int(sol.n_steps),
+              int(sol.n_increments), int(sol.n_rejected), float(sol.residual_norm))
     return out
 
 
@@ -186,7 +186,7 @@ def test_pazy_static_against_the_um_nast_uvlm(static_points):
     remains is the lattice (M = 4 flat panels here, horseshoe wakes along the free stream) and
     the beam element."""
     ref = _ref("um_nast_uvlm")
-    for key, (tip, twist) in static_points.items():
+    for key, (tip, twist, _) in static_points.items():
         assert tip == pytest.approx(ref[key]["tip_uz_percent"], rel=0.05), key
         if key[1] >= 30.0:
             assert twist == pytest.approx(ref[key]["tip_twist_deg"], rel=0.15), key
@@ -205,8 +205,80 @@ def test_pazy_static_against_the_wind_tunnel(static_points):
     the next (0.62, 0.69, 0.87 deg at 29, 30, 31 m/s, 5 deg; 2.08, 1.94, 2.15 deg at 39, 40,
     41 m/s, 7 deg)."""
     ref = _ref("experiment")
-    for key, (tip, twist) in static_points.items():
+    for key, (tip, twist, _) in static_points.items():
         rel = 0.15 if key[1] >= 30.0 else 0.30
         assert tip == pytest.approx(ref[key]["tip_uz_percent"], rel=rel), key
         if key[1] >= 30.0:
             assert twist == pytest.approx(ref[key]["tip_twist_deg"], rel=0.35), key
+
+
+@pytest.mark.slow
+def test_pazy_static_continuation_matches_the_load_increments(static_points):
+    """Where static_aeroelastic's 16 equal load increments converge (5 deg / 30 m/s and 7 deg /
+    40 m/s), the continuation finds the same equilibrium: nodal states within 1e-7 (m, rad;
+    both stop on a Newton step below 1e-8 + 1e-10 max|x|, the old one's GMRES steps to a
+    relative 1e-7)."""
+    import jax.numpy as jnp
+
+    from jaxsharp.coupled import static_aeroelastic
+
+    model = pazy_wing()
+    for alpha_deg, u in ((5.0, 30.0), (7.0, 40.0)):
+        old = static_aeroelastic(model, jnp.asarray(u, jnp.float64),
+                                 jnp.asarray(np.deg2rad(alpha_deg), jnp.float64),
+                                 n_load_steps=_LOAD_STEPS)
+        np.testing.assert_allclose(static_points[(alpha_deg, u)][2], np.asarray(old.q),
+                                   rtol=0, atol=1e-7)
+
+
+def _coarse_tip(u, alpha, **kwargs):
+    from jaxsharp.coupled import static_continuation
+
+    sol = static_continuation(pazy_wing(n_elements=4, m_chordwise=2), u, alpha, **kwargs)
+    return sol.q[-1, 2], sol
+
+
+@pytest.mark.slow
+def test_pazy_static_continuation_derivative_and_failure():
+    """Coarse wing (4 elements, M = 2), 5 deg: d(tip z)/dU by the implicit function theorem
+    against a central difference (h = 1e-2 m/s: truncation (h / U)^2 ~ 1e-7 relative; the
+    solves stop on Newton steps below 1e-8 m, after which the error is far smaller: agreement
+    within 1e-5 relative, measured 4.7e-7 with h = 1e-3); and a continuation that cannot reach the
+    full load (one attempt of 3 Newton iterations for the whole load at 50 m/s) reports it:
+    converged False, load factor 0, a finite residual, the start state (no NaN), and raises
+    with throw=True."""
+    import jax
+    import jax.numpy as jnp
+
+    alpha = jnp.asarray(np.deg2rad(5.0), jnp.float64)
+    u = jnp.asarray(30.0, jnp.float64)
+    d_ift = jax.jacfwd(lambda v: _coarse_tip(v, alpha)[0])(u)
+    h = 1e-2
+    d_fd = (_coarse_tip(u + h, alpha)[0] - _coarse_tip(u - h, alpha)[0]) / (2 * h)
+    assert float(d_ift) == pytest.approx(float(d_fd), rel=1e-5)
+    kw = dict(first_increment=1.0, max_increment=1.0, max_attempts=1, max_newton=3)
+    _, bad = _coarse_tip(jnp.asarray(50.0, jnp.float64), alpha, throw=False, **kw)
+    assert not bool(bad.converged)
+    assert float(bad.load_factor) == 0.0 and int(bad.n_rejected) == 1
+    assert np.isfinite(float(bad.residual_norm)) and float(bad.residual_norm) > 1e-3
+    assert np.all(np.isfinite(np.asarray(bad.q)))
+    with pytest.raises(RuntimeError, match="load factor reached 0"):
+        _coarse_tip(jnp.asarray(50.0, jnp.float64), alpha, **kw)
+
+
+@pytest.mark.parametrize("kwargs", [dict(min_increment=0.0), dict(first_increment=0.5,
+                                                                  max_increment=0.25),
+                                    dict(max_newton=0), dict(max_attempts=2.5)])
+def test_pazy_static_continuation_bad_settings(kwargs):
+    from jaxsharp.coupled import static_continuation
+
+    with pytest.raises(ValueError, match="continuation_solve"):
+        static_continuation(pazy_wing(n_elements=2, m_chordwise=1), 10.0, 0.05, **kwargs)
+
+
+def test_pazy_static_continuation_bad_start():
+    from jaxsharp.coupled import static_continuation
+
+    with pytest.raises(ValueError, match="q0 must have shape"):
+        static_continuation(pazy_wing(n_elements=2, m_chordwise=1), 10.0, 0.05,
+                            q0=np.zeros((2, 6)))

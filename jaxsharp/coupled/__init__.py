@@ -5,6 +5,9 @@ its :class:`SystemState`, and :func:`simulate` (open loop or with a controller m
 older :func:`coupled_step` / :func:`coupled_simulate` with :class:`CoupledSettings` remain.
 """
 
+from ._continuation import ContinuationSolution as ContinuationSolution
+from ._continuation import continuation_solve as continuation_solve
+from ._continuation import static_continuation as static_continuation
 from ._dynamics import CoupledOutputs as CoupledOutputs
 from ._dynamics import CoupledSettings as CoupledSettings
 from ._dynamics import CoupledSolution as CoupledSolution
