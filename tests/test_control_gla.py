@@ -482,8 +482,11 @@ def test_lead_notch_law_reaches_80_percent(hale_gust, p_law):
     with the section detuned +-5 %, 12 dB above 8 Hz, max |S| <= 2.25), the same host search
     (Nelder-Mead, 8 starts) finds at most 77.5 % with one section on the RBM, 77.2 % with the
     PID's filtered derivative as a lead-lag beside it (it went to beta = 1, none) and the same
-    with a second section on the tip deflection (its gain went to 0; one start): 80 % at 6 dB
-    is reached on this model, without margin to spare for its frequencies."""
+    with a second section on the tip deflection (its gain went to 0; one start), 78.6 % with
+    the elevator beside the aileron on the same filtered RBM (5 starts; -0.072 of the P law's
+    critical gain, 0.31 deg; as a P law without the section the elevator's gain goes to 0 and
+    74.0 %): 80 % at 6 dB is reached on this model, without margin to spare for its
+    frequencies."""
     g, length = hale_gust
     k_c, hand = p_law
     t0 = time.perf_counter()
