@@ -182,9 +182,9 @@ def test_pazy_static_against_the_um_nast_uvlm(static_points):
     """Against UM/NAST with its UVLM on the same equivalent beam: tip deflection within 5 %
     (measured +3.0 % at 10 m/s, +2.0 and +0.08 % at 5 deg / 30 and 50 m/s, +2.1 and +1.2 % at
     7 deg / 30 and 40 m/s), tip twist within 15 % from 30 m/s (measured -8.0, -9.7, -8.0 and
-    -8.8 %; at 10 m/s the twist, 0.06 deg, is not compared). Both are inviscid lattices on the same beam: what
-    remains is the lattice (M = 4 flat panels here, horseshoe wakes along the free stream) and
-    the beam element."""
+    -8.8 %; at 10 m/s the twist, 0.06 deg, is not compared). Both are inviscid lattices on the
+    same beam: what remains is the lattice (M = 4 flat panels here, horseshoe wakes along the
+    free stream) and the beam element."""
     ref = _ref("um_nast_uvlm")
     for key, (tip, twist, _) in static_points.items():
         assert tip == pytest.approx(ref[key]["tip_uz_percent"], rel=0.05), key
@@ -202,9 +202,9 @@ def test_pazy_static_against_the_wind_tunnel(static_points):
     at 7 deg / 30 m/s the two lattices lie 2.5 and 4.5 % below the test). At 10 m/s (8 mm of
     deflection) the test lies 33 % above the lattice and 37 % above UM/NAST's: within 30 % of
     the test's value only. Tip twist within 35 % from 30 m/s (measured -17, -9.2, -20 and
-    -32.5 %; UM/NAST's -10, +0.6, -13 and -26 %): the measured twist scatters by 0.1-0.2 deg from one speed to
-    the next (0.62, 0.69, 0.87 deg at 29, 30, 31 m/s, 5 deg; 2.08, 1.94, 2.15 deg at 39, 40,
-    41 m/s, 7 deg)."""
+    -32.5 %; UM/NAST's -10, +0.6, -13 and -26 %): the measured twist scatters by 0.1-0.2 deg
+    from one speed to the next (0.62, 0.69, 0.87 deg at 29, 30, 31 m/s, 5 deg; 2.08, 1.94,
+    2.15 deg at 39, 40, 41 m/s, 7 deg)."""
     ref = _ref("experiment")
     for key, (tip, twist, _) in static_points.items():
         rel = 0.15 if key[1] >= 30.0 else 0.30
