@@ -499,9 +499,11 @@ def test_lead_notch_law_reaches_80_percent(hale_gust, p_law):
 
     lengths = [20.0, length, 90.0]
     f_h, f_n = _figures(g, hand, S, lengths), _figures(g, law(), S, lengths)
-    # the simultaneous margin: stable with every gain up to twice the law's; the section 5 %
-    # low (both frequencies x 0.95) at the law's gain: stable, but not with the gains x 1.6
-    new = {c: closed_loop_stability(g, law(c), S, A).new_unstable for c in (0.5, 1.0, 2.0)}
+    # the simultaneous margin: stable with every gain up to twice the law's (spot checks; on the
+    # host every crossing of L with the positive real axis over 0-15 Hz is below 1/2: 0.4994 at
+    # 3.68 Hz, 0.447 at 13.54 Hz, 0.207 at 12.02 Hz, so no eigenvalue crosses |z| = 1 for c < 2);
+    # the section 5 % low (both frequencies x 0.95) at the law's gain: stable, not with x 1.6
+    new = {c: closed_loop_stability(g, law(c), S, A).new_unstable for c in (0.5, 1.0, 1.5, 2.0)}
     low = {c: closed_loop_stability(g, law(c, 0.95), S, A).new_unstable for c in (1.0, 1.6)}
     # the loop: the section's response, and the new phase crossing (bisection on Im L)
     fil = law().sensor_filter
