@@ -44,11 +44,13 @@ VARIANTS = {
     "m2": ("M = 2", {"m_chordwise": 2}, 1.0, 12),
     "m2dt2": ("M = 2, U dt = c/2, 24 rows", {"m_chordwise": 2}, 0.5, 24),
     "m4": ("M = 4", {"m_chordwise": 4}, 1.0, 12),
+    "m4dt4": ("M = 4, U dt = c/4, 48 rows (12 c)", {"m_chordwise": 4}, 0.25, 48),
     "finest": ("16 wing el., M = 2, U dt = c/2, 24 rows", {"n_wing": 16, "m_chordwise": 2},
                0.5, 24),
 }
 # ordered so that variants sharing a compiled trim or linearization follow each other
-DEFAULT = ("small", "dt2short", "wake8", "wake24", "dt2", "span16", "m2", "m2dt2", "finest")
+DEFAULT = ("small", "dt2short", "wake8", "wake24", "dt2", "span16", "m2", "m2dt2", "m4", "m4dt4",
+           "finest")
 
 
 def _root_elements(model):
