@@ -1223,6 +1223,7 @@ def tune_result(name: str, *, lengths=(20.0, 100.0, 20.0), intensity=None, u_inf
                         "ki": float(np.asarray(res.pid.Ki).ravel()[0]),
                         "kd": float(np.asarray(res.pid.Kd).ravel()[0])},
               "feasible": bool(res.feasible),
+              "margin_factors_checked": np.asarray(res.margin_factors).tolist(),
               "peak_rbm_variation_open_n_m": np.asarray(res.open_peak).tolist(),
               "peak_rbm_variation_closed_n_m": np.asarray(res.closed_peak).tolist(),
               "reduction_percent": np.asarray(res.reduction_percent).tolist(),

@@ -323,6 +323,16 @@ def test_tuning(hale_gust, rom, p_law):
     # the loss falls (the best feasible iterate well below the start), the law keeps its limits
     assert res.feasible and h["loss"][res.best] < 0.9 * h["loss"][0]
     assert res.max_command_deg <= 10.0 and res.stability.new_unstable == 0
+    # the loss holds the loop at x1 and x2 the gains; between them the result checks it too
+    # (a law stable at both and unstable between was found by a host search): the tuned law
+    # is stable at every factor, and the scan does see instability where it is (a P law at 0.8
+    # of its critical gain goes unstable from x1.25)
+    from jaxsharp.control._tuning import _margin_scan
+
+    assert np.all(res.margin_unstable == 0) and 1.0 < res.margin_factors.min()
+    assert res.margin_factors.max() < 2.0
+    f, u = _margin_scan(g, PID(-0.8 * k_c), S, A, 2.0)
+    assert np.all(u[f < 1.2] == 0) and np.all(u[f > 1.3] > 0), (f, u)
     # the tuned law reaches the hand-tuned 6 dB law's design load within 5 % (both sit on the
     # same gain-margin boundary for a P law)
     assert res.closed_peak.max() <= 1.05 * float(jnp.max(hand_pk["root_bending_moment"]))

@@ -189,8 +189,13 @@ class TuningResult(eqx.Module):
     validation model: ``lengths`` (B,) m, ``open_peak``, ``closed_peak`` (B,) N m,
     ``reduction_percent`` (B,) per length, ``design_reduction_percent`` that of the design
     load, ``100 (1 - max_b closed / max_b open)``, ``max_command_deg``, ``max_rate_deg_s``,
-    ``stability`` (:class:`~jaxsharp.control.LoopStability`); ``wall_s`` the tuning loop's
-    wall time (s, compile included), ``compile_s`` the first step's."""
+    ``stability`` (:class:`~jaxsharp.control.LoopStability`); ``margin_factors`` (6,) factors on
+    all the tuned gains strictly between 1 and ``gain_margin`` (geometric), at which the
+    validation model's loop was checked, and ``margin_unstable`` (6,) its new unstable
+    eigenvalues at each (:func:`closed_loop_stability`): the loss holds the loop at x 1 and x
+    ``gain_margin`` only, and a loop can be stable at both and unstable between, so
+    ``feasible`` also requires zero at every factor; ``wall_s`` the tuning
+    loop's wall time (s, compile included), ``compile_s`` the first step's."""
 
     pid: PID
     history: dict
@@ -204,6 +209,8 @@ class TuningResult(eqx.Module):
     max_command_deg: float
     max_rate_deg_s: float
     stability: object
+    margin_factors: np.ndarray
+    margin_unstable: np.ndarray
     wall_s: float
     compile_s: float
 
@@ -284,20 +291,35 @@ def tune_gla(g: LinearGustModel, pid0: PID, sensors: Sequence[str], actuators: S
     pid = _with(pid0, params, [t * scale[n] for t, n in zip(thetas[best], params, strict=True)])
     return _report(validate if validate is not None else g, pid, sensors, actuators, lengths,
                    intensity, n_steps, darpa_width, load, hist, best, feasible, wall_s,
-                   compile_s)
+                   compile_s, float(gain_margin))
+
+
+# factors on the tuned gains strictly between 1 and gain_margin (geometric) at which the
+# reported law's loop is checked; the loss itself holds the loop at x 1 and x gain_margin
+_N_MARGIN_FACTORS = 6
+
+
+def _margin_scan(g, pid, sensors, actuators, gain_margin):
+    factors = np.geomspace(1.0, max(gain_margin, 1.0), _N_MARGIN_FACTORS + 2)[1:-1]
+    unstable = np.array([closed_loop_stability(g, eqx.tree_at(
+        lambda q: (q.Kp, q.Ki, q.Kd), pid, (k * pid.Kp, k * pid.Ki, k * pid.Kd)), sensors,
+        actuators).new_unstable for k in factors])
+    return factors, unstable
 
 
 def _report(g, pid, sensors, actuators, lengths, intensity, n_steps, darpa_width, load, hist,
-            best, feasible, wall_s, compile_s) -> TuningResult:
+            best, feasible, wall_s, compile_s, gain_margin) -> TuningResult:
     open_peak = np.asarray(gust_length_sweep(g, jnp.asarray(lengths), intensity, n_steps,
                                              sensors=(load,), darpa_width=darpa_width)[load])
     fields = _fields(g, jnp.asarray(lengths), intensity, darpa_width)
     cl = closed_loop_sweep(g, pid, sensors, actuators, fields, n_steps, outputs=(load,))
     closed = np.asarray(cl[load])
     red = 100.0 * (1.0 - closed / open_peak)
+    factors, unstable = _margin_scan(g, pid, _names(sensors), _names(actuators), gain_margin)
+    feasible = bool(feasible and not np.any(unstable))
     return TuningResult(pid, hist, best, feasible, lengths, open_peak, closed, red,
                         float(100.0 * (1.0 - closed.max() / open_peak.max())),
                         float(np.rad2deg(np.max(np.asarray(cl.command_peak)))),
                         float(np.rad2deg(np.max(np.asarray(cl.rate_peak)))),
                         closed_loop_stability(g, pid, _names(sensors), _names(actuators)),
-                        wall_s, compile_s)
+                        factors, unstable, wall_s, compile_s)
