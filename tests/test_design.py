@@ -595,7 +595,7 @@ def test_gust_constraints_gradient_matches_fd(aircraft, spar):
     assert jac[True][0, 0] < 0 and dk[0] < 0
 
 
-@pytest.mark.slow  # two SLSQP runs on the gust constraint: ~18 min on 2 cores with compiles
+@pytest.mark.slow  # two SLSQP runs and two nonlinear marches: ~15 min on 2 cores, compiles
 def test_optimize_gust_structure_only_vs_joint(aircraft, spar):
     """Issue 13's joint design: minimum mass with the peak gust RBM <= 45 N m, divergence and
     tip deflection <= 4 m: structure only, then with the RBM -> aileron_sym gain a design
@@ -610,10 +610,11 @@ def test_optimize_gust_structure_only_vs_joint(aircraft, spar):
     its open loop's largest resolved non-neutral Re s -0.00364 1/s (inside the line); joint
     9.930 kg (-36.8 % against structure only) in 8 iterations, converged, tip deflection,
     eigenvalue line (largest Re s -0.00214 1/s) and minimum gauge active, the gust bound not
-    (peak 41.91 N m): Kp -2.574e-4 rad/(N m), 0.62 deg of aileron. 815 s and 225 s alone with
-    their compiles; 290 s and 128 s in pytest after the gradient test above. The alleviation
-    takes the gust bound off the structure: the joint optimum is the deflection-bound design
-    but for the eigenvalue line."""
+    (peak 41.91 N m): Kp -2.574e-4 rad/(N m), 0.62 deg of aileron. Wall: 815 s and 225 s in a
+    scratch process with their compiles; 592 s and 192 s in this test alone (877 s in all);
+    290 s and 128 s after the gradient test above. The alleviation takes the gust bound off
+    the structure: the joint optimum is the deflection-bound design but for the eigenvalue
+    line. Then both optima on the nonlinear model (below)."""
     from jaxsharp.design import GLADesign, GustConstraint, optimize
 
     wing = clamped_hale_wing(n_elements=4, m_chordwise=1)
@@ -643,3 +644,42 @@ def test_optimize_gust_structure_only_vs_joint(aircraft, spar):
     # what the joint design buys: measured 36.8 % lighter, the gust bound no longer active
     assert j.wing_mass_kg < 0.7 * s.wing_mass_kg
     assert "tip_deflection" in j.active and "gust_rbm" not in j.active
+    # the optima on the nonlinear model: each trimmed optimum flown through its critical gust
+    # (of the three lengths) by the nonlinear march (strong coupling, prescribed wake, trim
+    # thrust held; the joint's P law as a PIDController root_moment_b[1] -> aileron_sym)
+    # against its linear model (frozen 16-row wake). Measured: both at 46 m, 272 steps,
+    # nonlinear / linear peak dRBM 44.964 / 44.710 N m (+0.57 %) structure only, 41.963 /
+    # 41.906 N m (+0.14 %) joint (82 s and 66 s of march, compiles included); held to 2 %,
+    # about three times the largest of these and of the baseline's +0.5..0.7 % at 0.01 U
+    # (README, benchmarks/gust_nonlinear.py): the march's geometric and wake terms
+    from jaxsharp.control import PID, PIDController, closed_loop_encounter
+    from jaxsharp.design import GustLoads
+    from jaxsharp.encounter import linear_encounter, nonlinear_encounter, one_minus_cosine
+
+    spec, sensor = kw["gust"], ("root_bending_moment",)
+    loads = GustLoads(aircraft, spar, s.design, HALE_SPEED, spec)
+    for r in (s, j):
+        x = r.design.to_vector()
+        sol = loads.trim(x)
+        g = loads.linear(x, sol)
+        length = float(np.asarray(spec.lengths)[int(np.argmax(r.responses["gust_peaks_n_m"]))])
+        n = int(np.ceil((length / HALE_SPEED + 3.0) / float(g.dt)))
+        field = one_minus_cosine(g, 0.01 * HALE_SPEED, length)
+        gains = r.responses.get("gains")
+        if gains:
+            pid = PID(gains["Kp"], 0.0)
+            lin = closed_loop_encounter(g, pid, sensor, (f"controls[{gla.actuator}]",), field,
+                                        n, outputs=sensor)
+            ctrl = PIDController(pid, [("root_moment_b", (1,))],
+                                 [aircraft.control_index(gla.actuator)], float(g.dt))
+        else:
+            lin, ctrl = linear_encounter(g, field, n, sensors=sensor), None
+        model = apply_design(aircraft, r.design, spar)
+        nl = nonlinear_encounter(model, sol, HALE_SPEED, field, n, dt=float(g.dt),
+                                 m_wake=int(spec.m_wake), controller=ctrl, sensors=sensor)
+        pk_nl = float(jnp.max(jnp.abs(nl["root_bending_moment"])))
+        pk_l = float(jnp.max(jnp.abs(lin["root_bending_moment"])))
+        print(f"nonlinear check ({'joint' if gains else 'structure only'}): {length} m gust, "
+              f"peak dRBM nonlinear {pk_nl:.4f}, linear {pk_l:.4f} N m, ratio {pk_nl / pk_l:.5f}")
+        np.testing.assert_allclose(pk_l, r.responses["gust_peak_n_m"], rtol=1e-6)
+        assert abs(pk_nl / pk_l - 1.0) < 0.02
