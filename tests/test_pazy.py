@@ -291,22 +291,24 @@ def test_pazy_static_continuation_bad_start():
 
 
 @pytest.mark.slow
-def test_pazy_flutter_deformed_5deg():
-    """Flutter of the wing deformed at 5 deg: at each speed the coupled UVLM + beam step
-    (15 elements, M = 4, 8-chord frozen wake, U dt = one panel) is linearized about the static
-    equilibrium there (static_continuation, each speed from the previous one), and the branch
-    of the flap 2 / torsion hump mode (the least damped eigenvalue between 20 and 40 Hz; the
-    aerodynamic lag states there decay at -1e3 1/s and faster) is followed over 40-43 m/s.
-    Measured (script, 38-46 m/s): Re s = -1.81, -0.97, -0.27, +0.71, +1.83, +2.73, +2.91 1/s
-    at 38, 40, 41, 42, 43, 44, 46 m/s, 33.7 -> 28.2 Hz; the crossing, interpolated linearly
-    between the bracketing speeds, at 41.3 m/s and 31.2 Hz (1/27 of the sweep's Nyquist
-    frequency, far inside what the step resolves; the positive near-Nyquist eigenvalues at
-    750-900 Hz are the unresolved modes left out as in wing_flutter). Against UM/NAST's deformed
-    flutter (same beam, its UVLM) 41.44 m/s: within 5 %; against the test's onset 43 m/s and
-    29.9 Hz: within 10 % in speed and frequency. The lattice lies below the test as its static
-    deflection lies above it (+4.4 % at 50 m/s, +11 % at 30 m/s): the hump mode's coupling
-    grows with the deflection, and UM/NAST's UVLM, over-predicting the deflection the same
-    way, is 3.6 % low as well."""
+def test_pazy_flutter_deformed():
+    """Flutter of the wing deformed at 3, 5 and 7 deg: at each speed the coupled UVLM + beam
+    step (15 elements, M = 4, 8-chord frozen wake, U dt = one panel) is linearized about the
+    static equilibrium there (static_continuation, each speed from the previous one), and the
+    branch of the flap 2 / torsion hump mode (the least damped eigenvalue between 20 and 40 Hz;
+    the aerodynamic lag states there decay at -1e3 1/s and faster) is followed over four speeds
+    around the onset (one compiled linearization: speed, state and angle traced). Measured:
+    Re s = -1.25, -0.60, +0.22, +1.18 1/s at 46-49 m/s (3 deg); -0.97, -0.27, +0.71, +1.83 at
+    40-43 m/s (5 deg; -1.81 at 38, +2.91 at 46 m/s in a script sweep); -1.28, -0.81, -0.06,
+    +1.07 at 35-38 m/s (7 deg); crossings (linear between the bracketing speeds) at 47.74 m/s,
+    32.0 Hz; 41.28 m/s, 31.2 Hz; 37.05 m/s, 30.6 Hz: 1/25-1/27 of the Nyquist frequency of the
+    step, far inside what it resolves (the positive near-Nyquist eigenvalues at 750-900 Hz are
+    the unresolved modes wing_flutter leaves out). Against UM/NAST's deformed flutter (same
+    beam, its UVLM) 48.24, 41.44, 37.19 m/s: -1.0, -0.4, -0.4 %, within 5 %; against the test's
+    onsets 49, 43, 38 m/s: -2.6, -4.0, -2.5 %, and 30.0, 29.9, 29.4 Hz: +6.6, +4.2, +4.1 %, within
+    10 %. The lattices lie below the test as their static deflection lies above it (+4.4 % at
+    5 deg / 50 m/s, +11 % at 30 m/s): the hump mode's coupling grows with the deflection, and
+    UM/NAST's UVLM, over-predicting the deflection the same way, is low as well."""
     import jax
     import jax.numpy as jnp
 
@@ -314,28 +316,32 @@ def test_pazy_flutter_deformed_5deg():
     from jaxsharp.linear import eigen, linearize_clamped_wing
     from jaxsharp.uvlm import FrozenWake
 
-    ref = {p["alpha_deg"]: p for p in REF["flutter"]["deformed_onset_experiment"]["points"]}[5.0]
+    refs = {p["alpha_deg"]: p for p in REF["flutter"]["deformed_onset_experiment"]["points"]}
     model = pazy_wing()
-    alpha = jnp.asarray(np.deg2rad(5.0), jnp.float64)
     settings = CoupledSettings(free_flying=False, m_wake=32, wake=FrozenWake())
-    lin = jax.jit(lambda u, q: linearize_clamped_wing(model, u, settings, alpha=alpha, q=q))
-    q = static_continuation(model, jnp.asarray(30.0, jnp.float64), alpha).q
-    u_prev, branch = 30.0, []
-    for u in (40.0, 41.0, 42.0, 43.0):
-        q = static_continuation(model, jnp.asarray(u, jnp.float64), alpha, q0=q,
-                                lam0=(u_prev / u) ** 2).q
-        u_prev = u
-        s = np.asarray(eigen(lin(jnp.asarray(u, jnp.float64), q), vectors=False).s)
-        band = s[(s.imag > 2 * np.pi * 20.0) & (s.imag < 2 * np.pi * 40.0)]
-        branch.append(band[np.argmax(band.real)])
-        print("pazy deformed flutter", u, branch[-1], branch[-1].imag / (2 * np.pi))
-    re = np.array([b.real for b in branch])
-    assert re[0] < 0.0 < re[-1]
-    k = int(np.argmax(re > 0.0))  # first unstable speed
-    w = -re[k - 1] / (re[k] - re[k - 1])
-    speed = 40.0 + (k - 1) + w
-    freq_hz = ((1 - w) * branch[k - 1].imag + w * branch[k].imag) / (2 * np.pi)
-    print("pazy deformed flutter crossing", speed, freq_hz)
-    assert speed == pytest.approx(ref["um_nast_speed_m_s"], rel=0.05)
-    assert speed == pytest.approx(ref["speed_m_s"], rel=0.10)
-    assert freq_hz == pytest.approx(ref["frequency_hz"], rel=0.10)
+    lin = jax.jit(lambda u, q, a: linearize_clamped_wing(model, u, settings, alpha=a, q=q))
+    f64 = lambda v: jnp.asarray(v, jnp.float64)  # noqa: E731
+    for alpha_deg, first in ((5.0, 40.0), (7.0, 35.0), (3.0, 46.0)):
+        ref = refs[alpha_deg]
+        alpha = f64(np.deg2rad(alpha_deg))
+        q = static_continuation(model, f64(30.0), alpha).q
+        u_prev, branch = 30.0, []
+        speeds = first + np.arange(4.0)
+        for u in speeds:
+            q = static_continuation(model, f64(u), alpha, q0=q, lam0=(u_prev / u) ** 2).q
+            u_prev = u
+            s = np.asarray(eigen(lin(f64(u), q, alpha), vectors=False).s)
+            band = s[(s.imag > 2 * np.pi * 20.0) & (s.imag < 2 * np.pi * 40.0)]
+            branch.append(band[np.argmax(band.real)])
+            print("pazy deformed flutter", alpha_deg, u, branch[-1],
+                  branch[-1].imag / (2 * np.pi))
+        re = np.array([b.real for b in branch])
+        assert re[0] < 0.0 < re[-1], alpha_deg
+        k = int(np.argmax(re > 0.0))  # first unstable speed
+        w = -re[k - 1] / (re[k] - re[k - 1])
+        speed = speeds[k - 1] + w
+        freq_hz = ((1 - w) * branch[k - 1].imag + w * branch[k].imag) / (2 * np.pi)
+        print("pazy deformed flutter crossing", alpha_deg, speed, freq_hz)
+        assert speed == pytest.approx(ref["um_nast_speed_m_s"], rel=0.05), alpha_deg
+        assert speed == pytest.approx(ref["speed_m_s"], rel=0.10), alpha_deg
+        assert freq_hz == pytest.approx(ref["frequency_hz"], rel=0.10), alpha_deg
