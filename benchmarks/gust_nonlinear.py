@@ -56,16 +56,19 @@ def _setup():
     return model, sol, en.linear_gust_model(model, U, m_wake=M_WAKE, trim_solution=sol)
 
 
+NUMERICAL_DAMPING = 0.0  # Newmark alpha of the marches (--numerical-damping)
+
+
 def _march(model, sol, g, field, n_steps):
     """The nonlinear march (that of :func:`jaxsharp.encounter.nonlinear_encounter`, the same
     compiled program) keeping the solution: (sensor response, outputs, first failed step or
     None)."""
     import numpy as np
 
-    from jaxsharp.coupled import CoupledSystem, simulate
+    from jaxsharp.coupled import CoupledSystem, NewmarkBeta, simulate
     from jaxsharp.encounter._response import _nonlinear_response
 
-    system = CoupledSystem(model, g.dt, m_wake=M_WAKE)
+    system = CoupledSystem(model, g.dt, m_wake=M_WAKE, integrator=NewmarkBeta(NUMERICAL_DAMPING))
     s0 = system.init_trimmed(sol, U)
     out = simulate(system, s0, n_steps, gust=field, throw=False)
     failed = np.asarray(out.outputs.newton_result) != 0
@@ -269,7 +272,12 @@ def main() -> None:
     p.add_argument("--no-gusts", action="store_true")
     p.add_argument("--no-thermal", action="store_true")
     p.add_argument("--plot", default=None, help="PNG of the thermal's histories")
+    p.add_argument("--numerical-damping", type=float, default=0.0,
+                   help="Newmark alpha of the gust marches (default 0: average acceleration; "
+                        "0.02 carries the 0.4 U downward gust through, README)")
     args = p.parse_args()
+    global NUMERICAL_DAMPING
+    NUMERICAL_DAMPING = args.numerical_damping
     import jax.numpy as jnp
 
     import jaxsharp.encounter as en
