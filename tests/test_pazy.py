@@ -308,7 +308,11 @@ def test_pazy_flutter_deformed():
     onsets 49, 43, 38 m/s: -2.6, -4.0, -2.5 %, and 30.0, 29.9, 29.4 Hz: +6.6, +4.2, +4.1 %, within
     10 %. The lattices lie below the test as their static deflection lies above it (+4.4 % at
     5 deg / 50 m/s, +11 % at 30 m/s): the hump mode's coupling grows with the deflection, and
-    UM/NAST's UVLM, over-predicting the deflection the same way, is low as well."""
+    UM/NAST's UVLM, over-predicting the deflection the same way, is low as well. The damping is
+    not converged in the time step: at 5 deg with U dt = half a panel (64 wake rows, the same 8
+    chords; script) Re s = -1.39, -0.26, +1.03 1/s at 41, 42, 43 m/s, the crossing at 42.20 m/s,
+    30.5 Hz (+2.2 % in speed, -2.3 % in frequency against one panel); the tolerances hold for
+    both steps."""
     import jax
     import jax.numpy as jnp
 
