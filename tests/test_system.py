@@ -252,12 +252,17 @@ def test_no_recompile_for_a_new_speed_gain_or_gust_length(wing):
              (faster, state1, eqx.tree_at(lambda c: c.Kp, controller, 2e-4), _gust(23.0, 14.0)),
              (faster, state1, eqx.tree_at(lambda c: c.Kp, controller, jnp.asarray(-KP)),
               _gust(23.0, 7.0))]
+    def traces():  # simulate's program, and its nested twin under JAXSHARP_MARCH_XLA_OPT
+        fns = {id(f): f for f in (simulate.jitted, simulate.jitted_nested)}
+        return sum(eqx.debug.get_num_traces(f) for f in fns.values())
+
     eqx.filter_eval_shape(simulate, *cases[0][:2], N_STEPS, controller=cases[0][2],
                           gust=cases[0][3])
-    n_simulate = eqx.debug.get_num_traces(simulate.jitted)
+    n_simulate = traces()
+    assert n_simulate >= 1
     for sys_, s0, ctrl, g in cases[1:]:
         eqx.filter_eval_shape(simulate, sys_, s0, N_STEPS, controller=ctrl, gust=g)
-    assert eqx.debug.get_num_traces(simulate.jitted) == n_simulate
+    assert traces() == n_simulate
     for sys_, s0, ctrl, g in cases:
         ctrl = eqx.tree_at(lambda c: c.Kp, ctrl, jnp.asarray(ctrl.Kp, jnp.float64))
         sol = _march_jit(sys_, s0, ctrl, g)

@@ -490,9 +490,24 @@ def simulate(system: CoupledSystem, state0: SystemState, n_steps: int, *,
                          n_steps, m.n_controls, "inputs.controls", "simulate"),
                 _history(state0.thrust if inputs.thrust is None else inputs.thrust,
                          n_steps, m.n_thrust, "inputs.thrust", "simulate"))
-    sol = _simulate(*strong_floats((system, state0, xs, controller, gust)), n_steps=n_steps,
-                    checkpoints=checkpoints)
+    args = strong_floats((system, state0, xs, controller, gust))
+    sol = _run_march(args, n_steps=n_steps, checkpoints=checkpoints)
     return _checked(sol) if throw else sol
+
+
+def _run_march(args, **static):
+    """The compiled march; under an outer jit (or grad/vmap of one) without the compiler
+    options of ``JAXSHARP_MARCH_XLA_OPT``, which JAX accepts on a top-level jit only."""
+    if _simulate_nested is _simulate:
+        return _simulate(*args, **static)
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(args)):
+        return _simulate_nested(*args, **static)
+    try:
+        return _simulate(*args, **static)
+    except ValueError as err:  # nested, with every argument a constant of the outer trace
+        if "compiler_options" not in str(err):
+            raise
+        return _simulate_nested(*args, **static)
 
 
 def _checked(sol: SystemSolution) -> SystemSolution:
@@ -530,4 +545,8 @@ def _march(system, state0, xs: Inputs, controller, gust, *, n_steps: int,
 # (compiled at JAXSHARP_MARCH_XLA_OPT's level when it is set: jaxsharp._xla.march_jit_kwargs)
 _simulate = eqx.filter_jit(eqx.debug.assert_max_traces(_march, max_traces=None),
                            **march_jit_kwargs())
+# the same march for a call nested in another jit (no compiler options there; _run_march)
+_simulate_nested = (eqx.filter_jit(eqx.debug.assert_max_traces(_march, max_traces=None))
+                    if march_jit_kwargs() else _simulate)
 simulate.jitted = _simulate
+simulate.jitted_nested = _simulate_nested  # the same object unless the options are set
