@@ -26,8 +26,10 @@ backend optimisation level ``N`` (with LLVM's expensive passes unless ``N`` is 0
 ``XLA_FLAGS`` says. The test suite compiles everything else at level 0 (cheaper compiles) and
 sets ``N = 3``, XLA's default, for the marches: measured on the coarse free ``hale``'s 300-step
 strongly coupled march (CPU s, side by side), level 0 compiles in 32 s and runs in 18.3 s, level
-3 in 51 s and 8.5 s, so a march run twice or more is cheaper at level 3. Unset, these programs
-compile exactly as every other one (same compile options, same persistent-cache keys).
+3 in 51 s and 8.5 s, so a march run twice or more is cheaper at level 3. JAX takes compiler
+options on a top-level jit only: a march called inside another jit (or grad, vmap) runs a twin
+program without them (``coupled._system._run_march``). Unset, these programs compile exactly as
+every other one (same compile options, same persistent-cache keys).
 """
 
 from __future__ import annotations
