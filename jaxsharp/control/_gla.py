@@ -229,6 +229,12 @@ def _stability(g, pid, sensors, actuators, tol, z_ol) -> LoopStability:
                          float(np.max(np.abs(z_ol))), _real_s(z_ol, dt), max(n_cl - n_ol, 0))
 
 
+def _scaled_gains(pid: PID, k) -> PID:
+    """``pid`` with ``Kp, Ki, Kd`` all multiplied by ``k`` (a simultaneous gain margin's law);
+    its filters, limits and lags kept."""
+    return eqx.tree_at(lambda q: (q.Kp, q.Ki, q.Kd), pid, (k * pid.Kp, k * pid.Ki, k * pid.Kd))
+
+
 def critical_loop_gain(g: LinearGustModel, pid: PID, sensors: Sequence[str],
                        actuators: Sequence[str], *, lo: float = 1e-5, hi: float = 1e-1,
                        rtol: float = 1e-2) -> float:
@@ -243,8 +249,8 @@ def critical_loop_gain(g: LinearGustModel, pid: PID, sensors: Sequence[str],
     z_ol = np.linalg.eigvals(np.asarray(g.a))  # once: the bisection needs the closed loop's
 
     def unstable(k):
-        p = eqx.tree_at(lambda q: (q.Kp, q.Ki, q.Kd), pid, (k * pid.Kp, k * pid.Ki, k * pid.Kd))
-        return _stability(g, p, sensors, actuators, 1e-9, z_ol).new_unstable > 0
+        return _stability(g, _scaled_gains(pid, k), sensors, actuators, 1e-9,
+                          z_ol).new_unstable > 0
 
     if unstable(lo) or not unstable(hi):
         raise ValueError(f"critical_loop_gain: the loop is not stable at the factor {lo:g} and "

@@ -42,7 +42,16 @@ import optax
 from jaxtyping import Array, Float
 
 from ..encounter import LinearGustModel, gust_length_sweep, one_minus_cosine
-from ._gla import _loop, _march, _matrix, _names, _rates, closed_loop_stability, closed_loop_sweep
+from ._gla import (
+    _loop,
+    _march,
+    _matrix,
+    _names,
+    _rates,
+    _scaled_gains,
+    closed_loop_stability,
+    closed_loop_sweep,
+)
 from ._pid import PID, _concrete
 
 __all__ = ["GLALoss", "gla_loss", "tune_gla", "TuningResult", "ks"]
@@ -301,9 +310,8 @@ _N_MARGIN_FACTORS = 6
 
 def _margin_scan(g, pid, sensors, actuators, gain_margin):
     factors = np.geomspace(1.0, max(gain_margin, 1.0), _N_MARGIN_FACTORS + 2)[1:-1]
-    unstable = np.array([closed_loop_stability(g, eqx.tree_at(
-        lambda q: (q.Kp, q.Ki, q.Kd), pid, (k * pid.Kp, k * pid.Ki, k * pid.Kd)), sensors,
-        actuators).new_unstable for k in factors])
+    unstable = np.array([closed_loop_stability(g, _scaled_gains(pid, k), sensors,
+                                               actuators).new_unstable for k in factors])
     return factors, unstable
 
 

@@ -30,32 +30,30 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import lineax as lx
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, Float, Int
 
 from .._implicit import implicit_root
 from ..beam import from_free, reference_state, to_free
 from ._model import AeroelasticModel
-from ._static import _project, _static_residual_free, freestream_a, steady_loads
+from ._static import (
+    StaticAeroelasticSolution,
+    _clamped_static_args,
+    _project,
+    _static_residual_free,
+    steady_loads,
+)
 
 
-class ContinuationSolution(eqx.Module):
-    """Equilibrium of :func:`static_continuation`: the fields of
+class ContinuationSolution(StaticAeroelasticSolution):
+    """Equilibrium of :func:`static_continuation`: a
     :class:`~jaxsharp.coupled.StaticAeroelasticSolution` (``n_steps``: Newton iterations of the
-    accepted and rejected increments together) and the path's diagnostics.
+    accepted and rejected increments together) with the path's diagnostics.
 
     ``load_factor``: the last load factor reached (1 when converged); ``n_increments``:
     accepted increments; ``n_rejected``: rejected (halved) ones; ``residual_norm``: max-norm of
     the residual at ``q`` at the full load (N, N m).
     """
 
-    q: Float[Array, "n 6"]
-    aero_nodal_a: Float[Array, "n 6"]
-    lift_n: Float[Array, ""]
-    drag_n: Float[Array, ""]
-    force_a: Float[Array, "3"]
-    residual_norm: Float[Array, ""]
-    n_steps: Int[Array, ""]
-    converged: Bool[Array, ""]
     load_factor: Float[Array, ""]
     n_increments: Int[Array, ""]
     n_rejected: Int[Array, ""]
@@ -226,24 +224,14 @@ def static_continuation(model: AeroelasticModel, u_inf, alpha, *, controls=None,
 def _static_continuation_jit(model, u_inf, alpha, *, controls, thrust, gravity, q0, lam0,
                              max_newton, first_increment, min_increment, max_increment,
                              max_attempts):
-    if model.free_flying:
-        raise ValueError("static_continuation needs a clamped model; use trim() for an "
-                         "aircraft.")
     beam = model.beam
-    controls = jnp.zeros(model.n_controls) if controls is None else jnp.asarray(controls)
-    thrust = jnp.zeros(model.n_thrust) if thrust is None else jnp.asarray(thrust)
-    u_inf_a = freestream_a(u_inf, alpha)
-    g_a = jnp.stack([0.0, 0.0, -model.gravity]) * (1.0 if gravity else 0.0)
-    q_start = reference_state(beam) if q0 is None else jnp.asarray(q0, jnp.float64)
-    if q_start.shape != (beam.n_nodes, 6):
-        raise ValueError(f"static_continuation: q0 must have shape ({beam.n_nodes}, 6); got "
-                         f"{q_start.shape}.")
-    args = (model, u_inf_a, controls, thrust, g_a)
+    args, q_start = _clamped_static_args(model, u_inf, alpha, controls, thrust, gravity, q0,
+                                         "static_continuation")
     x, converged, rnorm, lam, its, n_ok, n_rej = continuation_solve(
         _static_residual_free, to_free(beam, q_start), args, lam0=lam0, project=_project,
         max_newton=max_newton, first_increment=first_increment, min_increment=min_increment,
         max_increment=max_increment, max_attempts=max_attempts)
     q = from_free(beam, x, reference_state(beam))
-    aero, loads = steady_loads(model, q, u_inf_a, controls)
+    aero, loads = steady_loads(model, q, args[1], args[2])
     return ContinuationSolution(q, aero, loads.lift, loads.drag, loads.force_a, rnorm, its,
                                 converged, lam, n_ok, n_rej)

@@ -168,22 +168,34 @@ def static_aeroelastic(model: AeroelasticModel, u_inf, alpha, *, controls=None, 
 @eqx.filter_jit
 def _static_aeroelastic_jit(model, u_inf, alpha, *, controls, thrust, gravity, q0, max_steps,
                             n_load_steps):
+    beam = model.beam
+    args, q_start = _clamped_static_args(model, u_inf, alpha, controls, thrust, gravity, q0,
+                                         "static_aeroelastic")
+    sol = newton_solve(_static_residual_free, to_free(beam, q_start), args,
+                       max_steps=max_steps, project=_project, n_load_steps=n_load_steps,
+                       preconditioner=_static_preconditioner)
+    q = from_free(beam, sol.x, reference_state(beam))
+    aero, loads = steady_loads(model, q, args[1], args[2])
+    return StaticAeroelasticSolution(q, aero, loads.lift, loads.drag, loads.force_a,
+                                     sol.residual_norm, sol.n_steps, sol.converged)
+
+
+def _clamped_static_args(model, u_inf, alpha, controls, thrust, gravity, q0, what: str):
+    """The residual arguments ``(model, u_inf_a, controls, thrust, gravity_a)`` of a clamped
+    static equilibrium (:func:`_static_residual_free`) and its starting state (default: the
+    reference), for :func:`static_aeroelastic` and ``static_continuation`` (``what``)."""
     if model.free_flying:
-        raise ValueError("static_aeroelastic needs a clamped model; use trim() for an aircraft.")
+        raise ValueError(f"{what} needs a clamped model; use trim() for an aircraft.")
     beam = model.beam
     controls = jnp.zeros(model.n_controls) if controls is None else jnp.asarray(controls)
     thrust = jnp.zeros(model.n_thrust) if thrust is None else jnp.asarray(thrust)
     u_inf_a = freestream_a(jnp.asarray(u_inf, jnp.float64), jnp.asarray(alpha, jnp.float64))
     g_a = jnp.stack([0.0, 0.0, -model.gravity]) * (1.0 if gravity else 0.0)
-    q_start = reference_state(beam) if q0 is None else q0
-    args = (model, u_inf_a, controls, thrust, g_a)
-    sol = newton_solve(_static_residual_free, to_free(beam, q_start), args,
-                       max_steps=max_steps, project=_project, n_load_steps=n_load_steps,
-                       preconditioner=_static_preconditioner)
-    q = from_free(beam, sol.x, reference_state(beam))
-    aero, loads = steady_loads(model, q, u_inf_a, controls)
-    return StaticAeroelasticSolution(q, aero, loads.lift, loads.drag, loads.force_a,
-                                     sol.residual_norm, sol.n_steps, sol.converged)
+    q_start = reference_state(beam) if q0 is None else jnp.asarray(q0, jnp.float64)
+    if q_start.shape != (beam.n_nodes, 6):
+        raise ValueError(f"{what}: q0 must have shape ({beam.n_nodes}, 6); got "
+                         f"{q_start.shape}.")
+    return (model, u_inf_a, controls, thrust, g_a), q_start
 
 
 # ----------------------------------------------------------------------------------------------
