@@ -562,6 +562,115 @@ def test_lead_notch_law_reaches_80_percent(hale_gust, p_law):
     assert low[1.0] == 0 and low[1.6] > 0
 
 
+# ------------------------------------------------------------------------------------------------
+# the section tuned by optax with the gain (tune_gla params=("Kp", "filter"))
+# ------------------------------------------------------------------------------------------------
+
+FILTER_P = ("Kp", "filter")
+
+
+def test_filter_section_gradient_and_errors(hale_gust, rom, p_law):
+    """The loss's gradient with respect to the section's design variables (logs of its zero and
+    pole frequencies and dampings) and Kp, against central differences, with the exact
+    stability hinge (stability_power=1) inactive and active; the section's parametrisation
+    round trip; bad input."""
+    from jaxsharp.control._tuning import _filter_theta, _with
+
+    g, length = hale_gust
+    k_c, _ = p_law
+    # the parametrisation: SensorFilter.section is the lead-notch test's section (same
+    # coefficients), section_parameters inverts it, equal pairs are the identity
+    sec = SensorFilter.section(3.5, 0.13, 4.9, 0.12)
+    np.testing.assert_allclose(np.asarray(sec.num), np.asarray(_lead_notch().num), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(sec.den), np.asarray(_lead_notch().den), rtol=1e-14)
+    sp = sec.section_parameters()
+    np.testing.assert_allclose([float(sp[k][0]) for k in ("zero_hz", "zero_damping", "pole_hz",
+                                                          "pole_damping", "dc_gain")],
+                               [3.5, 0.13, 4.9, 0.12, 1.0], rtol=1e-14)
+    eye = SensorFilter.section(4.0, 0.2, 4.0, 0.2).frequency_response([0.3, 3.0, 14.0], g.dt)
+    assert float(jnp.max(jnp.abs(eye - 1.0))) < 1e-14
+    for c in (0.25, 0.9):  # a mild lead at round frequencies, x2.1 stable / unstable
+        pid = PID(-c * k_c, sensor_filter=SensorFilter.section(3.0, 0.3, 6.0, 0.3))
+        loss = gla_loss(rom, pid, S, A, [length], INTENSITY, N_STEPS, params=FILTER_P,
+                        stability_power=1, gain_margin=2.1)
+
+        def f(th, pid=pid, loss=loss):
+            return loss(_with(pid, FILTER_P, [th[:1, None] * k_c, th[1:].reshape(1, 4)]))
+
+        th0 = jnp.concatenate([pid.Kp.ravel() / k_c, _filter_theta(pid.sensor_filter).ravel()])
+        (_, aux), grad = eqx.filter_jit(jax.value_and_grad(f, has_aux=True))(th0)
+        fj = eqx.filter_jit(lambda t, f=f: f(t)[0])
+        h = 1e-5  # the design variables are O(1) (Kp / k_c, logs)
+        fd = np.array([(float(fj(th0.at[i].add(h))) - float(fj(th0.at[i].add(-h)))) / (2 * h)
+                       for i in range(5)])
+        rel = np.abs(np.asarray(grad) - fd) / np.abs(fd)
+        print(f"x{c} k_c, lead 3 -> 6 Hz: stability term {float(aux['stability']):.3e} "
+              f"(margin radius {float(aux['margin_radius']):.6f}), grad {np.asarray(grad)}, FD "
+              f"{fd}, rel err {rel}")
+        # measured: at most 2.9e-8 (h = 1e-5: truncation ~1e-10 of the O(1) curvature, round-off
+        # ~1e-11 / h of the loss's 1e-16 relative); the hinge active only at 0.9
+        assert (float(aux["stability"]) > 0) == (c > 0.5)
+        assert np.all(rel < 1e-6)
+    # bad input: a clear error before any compiling
+    bad = [(dict(params=("Kp", "Tf")), "params must be"),
+           (dict(params=("Kp", "Kp")), "params must be"),
+           (dict(params=FILTER_P, pid0=PID(-1e-3)), "no sensor_filter"),
+           (dict(params=FILTER_P, pid0=PID(-1e-3, sensor_filter=SensorFilter.low_pass(5.0))),
+            "second-order section"),
+           (dict(params=FILTER_P, stability_power=3), "stability_power"),
+           (dict(params=FILTER_P, scale={"filer": 1.0}), "scale keys")]
+    for kw, msg in bad:
+        pid0 = kw.pop("pid0", PID(-1e-3, sensor_filter=sec))
+        with pytest.raises(ValueError, match=msg):
+            tune_gla(rom, pid0, S, A, [length], INTENSITY, N_STEPS, **kw)
+
+
+@pytest.mark.slow
+def test_tuning_the_filter_reaches_80_percent(hale_gust, rom, p_law):
+    """Gradient descent alone (clipped Adam on the ROM, 60 steps) from the identity section (zero
+    and pole pairs both at 4 Hz, damping 0.2) and a cautious gain (0.35 of the P law's critical
+    gain) tunes Kp and the section together: >= 80 % at the critical gust on the full model,
+    stable with the gains up to x2 (6 dB) there, within the aileron limits."""
+    from jaxsharp.control._gla import _scaled_gains
+
+    g, length = hale_gust
+    k_c, hand = p_law
+    pid0 = PID(-0.35 * k_c, sensor_filter=SensorFilter.section(4.0, 0.2, 4.0, 0.2))
+    t = time.perf_counter()
+    # gain_margin 2.1 on the ROM: its open spectral radius (1 + 8.8e-6, balanced truncation's
+    # near-Nyquist UVLM pair) is the hinge's r, which on the full model (1 + 6e-8) would leave the
+    # 13.5 Hz pair unstable at x2 by ~7e-6 in |z| (measured with gain_margin 2)
+    res = tune_gla(rom, pid0, S, A, [length], INTENSITY, N_STEPS, params=FILTER_P,
+                   optimizer=optax.chain(optax.clip_by_global_norm(1.0), optax.adam(0.05)),
+                   n_iterations=60, validate=g, gain_margin=2.1, stability_power=1,
+                   margin_tol=0.0)
+    wall = time.perf_counter() - t
+    h = res.history
+    for i in range(0, len(h["loss"]), 5):
+        print(f"{i:3d} loss {h['loss'][i]:10.4f} ratio {h['ratio'][i]:.4f} Kp/k_c "
+              f"{float(h['Kp'][i, 0, 0]) / k_c:+.3f} section {h['filter'][i, 0]} margin radius "
+              f"{h['margin_radius'][i]:.7f}")
+    sp = {k: float(v[0]) for k, v in res.pid.sensor_filter.section_parameters().items()}
+    print(f"{wall:.1f} s (first step {res.compile_s:.1f} s), best {res.best}, feasible "
+          f"{res.feasible}; Kp {float(res.pid.Kp[0, 0]):.4e} = "
+          f"{float(res.pid.Kp[0, 0]) / k_c:.3f} k_c, section {sp}")
+    print(f"full model: reduction {res.reduction_percent} %, |u| {res.max_command_deg:.2f} deg, "
+          f"|du/dt| {res.max_rate_deg_s:.1f} deg/s, margin scan {res.margin_unstable}")
+    at2 = closed_loop_stability(g, _scaled_gains(res.pid, 2.0), S, A)
+    f_t, f_h = _figures(g, res.pid, S, [20.0, length, 90.0]), _figures(g, hand, S,
+                                                                      [20.0, length, 90.0])
+    print(f"20 / crit / 90 m: tuned {f_t['red']} % (design {f_t['design']:.1f}), 6 dB P law "
+          f"{f_h['red']} % (design {f_h['design']:.1f}); x2 on the full model {at2}")
+    # measured: 82.95 % (ROM ratio 0.362 -> 0.194 at the best iterate, 59), Kp 0.811 k_c,
+    # section zeros 3.54 Hz / 0.136, poles 4.33 Hz / 0.249; 1.93 deg, 7.1 deg/s; 66.9 / 83.0 /
+    # 87.1 % at 20 / 46.4 / 90 m (the 6 dB P law 56.7 / 73.8 / 80.3), design 75.8 % (68.4)
+    assert res.feasible and res.reduction_percent[0] >= 80.0
+    assert h["ratio"][res.best] < h["ratio"][0] - 0.1
+    assert res.max_command_deg <= 10.0 and res.max_rate_deg_s <= 100.0
+    assert res.stability.new_unstable == 0 and np.all(res.margin_unstable == 0)
+    assert at2.new_unstable == 0
+
+
 def test_nonlinear_closed_loop(hale_gust, p_law):
     """The hand-tuned P law in the nonlinear march (PIDController, root_moment_b[1] ->
     aileron_sym) against the linear closed loop at 0.01 U through the critical gust."""

@@ -49,7 +49,7 @@ class SensorFilter(eqx.Module):
     section); ``prewarp_rad_s`` (n,) the frequency where the discrete response equals the
     prototype's (0: plain Tustin, ``k = 2 / dt``). The filter is a map of the measurement
     vector to itself, channel by channel; constructors :meth:`notch`, :meth:`lead_lag`,
-    :meth:`low_pass`, :meth:`identity`.
+    :meth:`low_pass`, :meth:`section`, :meth:`identity`.
 
     Pure functions: ``init(u0, dt) -> state`` (n, 2), ``step(u, state, dt) -> (y, state)``.
     """
@@ -117,6 +117,48 @@ class SensorFilter(eqx.Module):
         z = jnp.broadcast_to(_f64(zeta), (n,))
         zero, one = jnp.zeros(n), jnp.ones(n)
         return cls(jnp.stack([zero, zero, w * w], 1), jnp.stack([one, 2 * z * w, w * w], 1), w)
+
+    @classmethod
+    def section(cls, zero_hz, zero_damping, pole_hz, pole_damping, *, dc_gain=1.0,
+                prewarp_rad_s=0.0, n: int = 1) -> SensorFilter:
+        """The second-order section with zero and pole pairs and DC gain ``g``,
+        ``g (s^2 / w_z^2 + 2 zeta_z s / w_z + 1) / (s^2 / w_p^2 + 2 zeta_p s / w_p + 1)``,
+        ``w = 2 pi freq_hz``, ``g`` the ``dc_gain``: a notch (``w_z = w_p``, ``zeta_z <
+        zeta_p``), a lead (``w_z < w_p``), a lag, or the identity (equal pairs). Plain Tustin
+        by default (``prewarp_rad_s`` 0). Scalars or (n,) arrays; traceable
+        (:meth:`section_parameters` inverts it)."""
+        b = lambda x: jnp.broadcast_to(_f64(x), (n,))  # noqa: E731
+        wz, wp = 2.0 * jnp.pi * b(zero_hz), 2.0 * jnp.pi * b(pole_hz)
+        zz, zp, gain = b(zero_damping), b(pole_damping), b(dc_gain)
+        one = jnp.ones(n)
+        return cls(gain[:, None] * jnp.stack([1.0 / (wz * wz), 2.0 * zz / wz, one], 1),
+                   jnp.stack([1.0 / (wp * wp), 2.0 * zp / wp, one], 1), b(prewarp_rad_s))
+
+    def section_parameters(self) -> dict[str, Float[Array, " n"]]:
+        """The :meth:`section` parameters of this filter, (n,) each: ``zero_hz``,
+        ``zero_damping``, ``pole_hz``, ``pole_damping``, ``dc_gain``, ``prewarp_rad_s``.
+        Defined for a section with both polynomials of second order, positive coefficients
+        (``n0, n1, n2, d0, d1, d2 > 0`` after the sign of ``d2``): a ``ValueError``
+        otherwise (checked on concrete coefficients)."""
+        num, den = self.num, self.den
+        try:
+            cn, cd = np.asarray(num), np.asarray(den)
+        except Exception:  # noqa: BLE001  (tracers: not checked)
+            cn = cd = None
+        if cn is not None:
+            sn, sd = cn * np.sign(cn[:, 2:]), cd * np.sign(cd[:, 2:])
+            if not (np.all(sn > 0) and np.all(sd > 0)):
+                raise ValueError(
+                    "SensorFilter.section_parameters: every channel must be a second-order "
+                    "section with coefficients of one sign in its numerator and in its "
+                    "denominator (complex or real zero and pole pairs in the left half-plane; "
+                    f"e.g. SensorFilter.section), got num {cn.tolist()}, den {cd.tolist()}.")
+        num, den = num / num[:, 2:], den / den[:, 2:]  # (1/w^2, 2 zeta / w, 1)
+        wz, wp = 1.0 / jnp.sqrt(num[:, 0]), 1.0 / jnp.sqrt(den[:, 0])
+        two_pi = 2.0 * jnp.pi
+        return {"zero_hz": wz / two_pi, "zero_damping": 0.5 * num[:, 1] * wz,
+                "pole_hz": wp / two_pi, "pole_damping": 0.5 * den[:, 1] * wp,
+                "dc_gain": self.dc_gain(), "prewarp_rad_s": self.prewarp_rad_s}
 
     @classmethod
     def identity(cls, n: int = 1) -> SensorFilter:

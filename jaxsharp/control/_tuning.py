@@ -18,13 +18,20 @@ and ``r`` the ``stability_radius`` (default: 1, or the open loop's spectral radi
 times 1 + 1e-6: the free aircraft's heading and altitude integrators sit at z = 1 and the
 UVLM's near-Nyquist modes just outside, by 6.5e-8 on the hale, where the feedback leaves
 them). The limits are penalties (the KS upper bound makes them conservative by about
-``log(n_eff) / rho``); the result reports the exact peaks.
+``log(n_eff) / rho``); the result reports the exact peaks. With ``stability_power=1`` the
+stability term is the hinge ``relu(|z_i|^2 - r^2)`` itself, an exact penalty (zero inside,
+a finite slope at the boundary): the squared hinge's slope vanishes at the boundary, and for an
+eigenvalue the gains move slowly (the hale's UVLM pair at 13.5 Hz, |z| up by 2e-4 per unit
+factor on the gains) it balances the load's gradient only well outside ``r``.
 
 :func:`tune_gla` descends ``J`` with an optax optimizer on the gains scaled to O(1)
 (``Kp`` by ``u_lim / max P_b``, ``Ki`` by that over ``tau``, ``Kd`` by that times ``tau``,
 ``tau = mean(L_b) / u_inf`` the gust's passage time), gradients by ``jax.grad`` through the
 closed-loop scan, and returns the best iterate (smallest worst peak ratio) that keeps the
-limits, the loop within ``r`` and the margin loop within ``r (1 + margin_tol)``.
+limits, the loop within ``r`` and the margin loop within ``r (1 + margin_tol)``. With
+``'filter'`` among its ``params`` it tunes the PID's :class:`~jaxsharp.control.SensorFilter`
+too, one second-order section per sensor (:meth:`~jaxsharp.control.SensorFilter.section`), its
+design variables the logs of the zero and pole frequencies and dampings.
 Tune on a reduced model (:func:`jaxsharp.encounter.balanced_truncation`) and pass the full one
 as ``validate=`` for the reported figures.
 """
@@ -42,6 +49,7 @@ import optax
 from jaxtyping import Array, Float
 
 from ..encounter import LinearGustModel, gust_length_sweep, one_minus_cosine
+from ._filter import SensorFilter
 from ._gla import (
     _loop,
     _march,
@@ -57,6 +65,9 @@ from ._pid import PID, _concrete
 __all__ = ["GLALoss", "gla_loss", "tune_gla", "TuningResult", "ks"]
 
 _GAINS = ("Kp", "Ki", "Kd")
+_PARAMS = _GAINS + ("filter",)
+# the sensor filter's design variables per channel, logs of (SensorFilter.section_parameters)
+_SECTION = ("zero_hz", "zero_damping", "pole_hz", "pole_damping")
 _LIMIT_RAD = float(np.deg2rad(10.0))  # default aileron limit: 10 deg
 _RATE_LIMIT_RAD_S = float(np.deg2rad(100.0))  # default rate limit: 100 deg/s
 
@@ -103,6 +114,7 @@ class GLALoss(eqx.Module):
     n_steps: int = eqx.field(static=True)
     loop: tuple = eqx.field(static=True)
     structure: tuple = eqx.field(static=True)
+    stability_power: int = eqx.field(static=True, default=2)
 
     def __call__(self, pid: PID):
         s, a, o = self.loop
@@ -126,7 +138,9 @@ class GLALoss(eqx.Module):
                                  (factor * pid.Kp, factor * pid.Ki, factor * pid.Kd))
             z = jnp.linalg.eigvals(_matrix(g, scaled, s, a, self.structure))
             mag2 = jnp.real(z) ** 2 + jnp.imag(z) ** 2  # |z|^2: smooth at z = 0
-            stability = stability + jnp.sum(_relu2(mag2 - self.stability_radius ** 2))
+            excess = jnp.maximum(mag2 - self.stability_radius ** 2, 0.0)
+            stability = stability + jnp.sum(excess if self.stability_power == 1
+                                            else jnp.square(excess))
             radii.append(jnp.sqrt(jax.lax.stop_gradient(jnp.max(mag2))))
         loss = ratio + self.penalty_weight * limits + self.stability_weight * stability
         aux = {"peak": jnp.max(jnp.abs(ys), axis=1), "command_peak": jnp.max(jnp.abs(us)),
@@ -168,12 +182,20 @@ def gla_loss(g: LinearGustModel, pid: PID, sensors: Sequence[str], actuators: Se
              lengths, intensity, n_steps: int, *, load: str = "root_bending_moment",
              darpa_width=None, limit_rad=_LIMIT_RAD, rate_limit_rad_s=_RATE_LIMIT_RAD_S,
              stability_radius=None, gain_margin=2.0, rho_time=100.0, rho_batch=50.0,
-             penalty_weight=100.0, stability_weight=1e4, params: Sequence[str] = _GAINS
-             ) -> GLALoss:
+             penalty_weight=100.0, stability_weight=1e4, params: Sequence[str] = _GAINS,
+             stability_power: int = 2) -> GLALoss:
     """The :class:`GLALoss` of ``pid`` on ``g`` for the 1-cos gusts (or DARPA, ``darpa_width``
     m) of peak ``intensity`` (m/s) and ``lengths`` (B,) m, ``n_steps`` each, the load sensor
     ``load``; the open-loop peaks computed here. ``params``: the gains to be tuned (their PID
-    states are kept in the stability matrix even where ``pid``'s gains are zero)."""
+    states are kept in the stability matrix even where ``pid``'s gains are zero; ``'filter'``
+    there changes nothing here: the sensor filter's states are always kept; an unknown name,
+    or ``'filter'`` for a PID without a sensor filter or with one that is not a section:
+    ``ValueError``). ``stability_power``: 2 the squared hinge (default), 1 the exact hinge
+    (module docstring)."""
+    _check_params(tuple(params), pid, "gla_loss")
+    if stability_power not in (1, 2):
+        raise ValueError(f"gla_loss: stability_power must be 1 (the exact hinge) or 2 (its "
+                         f"square), got {stability_power!r}.")
     lengths = jnp.atleast_1d(jnp.asarray(lengths, jnp.float64))
     s, a, _ = _loop(g, pid, sensors, actuators, (), "gla_loss")
     o = tuple(int(i) for i in g.sensor_index((load,)))
@@ -185,7 +207,7 @@ def gla_loss(g: LinearGustModel, pid: PID, sensors: Sequence[str], actuators: Se
     return GLALoss(g, _fields(g, lengths, intensity, darpa_width), open_peak, f64(limit_rad),
                    f64(rate_limit_rad_s), f64(stability_radius), f64(gain_margin), f64(rho_time),
                    f64(rho_batch), f64(penalty_weight), f64(stability_weight), int(n_steps),
-                   (s, a, o), _structure_for(pid, tuple(params)))
+                   (s, a, o), _structure_for(pid, tuple(params)), int(stability_power))
 
 
 class TuningResult(eqx.Module):
@@ -194,7 +216,9 @@ class TuningResult(eqx.Module):
     ``pid`` the tuned law (the best iterate that keeps the limits and the stability radius;
     the last iterate when none does: ``feasible`` False); ``history`` dict of (n_iterations +
     1,) arrays: ``loss``, ``ratio``, ``command_peak`` (rad), ``rate_peak`` (rad/s) and
-    ``peak`` (n_iterations + 1, B) N m on the tuning model; ``best`` its iterate. On the
+    ``peak`` (n_iterations + 1, B) N m on the tuning model, and per tuned name its values: a
+    gain (n_iterations + 1, n_a, n_s), ``'filter'`` (n_iterations + 1, n_s, 4) the section's
+    ``zero_hz, zero_damping, pole_hz, pole_damping``; ``best`` its iterate. On the
     validation model: ``lengths`` (B,) m, ``open_peak``, ``closed_peak`` (B,) N m,
     ``reduction_percent`` (B,) per length, ``design_reduction_percent`` that of the design
     load, ``100 (1 - max_b closed / max_b open)``, ``max_command_deg``, ``max_rate_deg_s``,
@@ -224,8 +248,46 @@ class TuningResult(eqx.Module):
     compile_s: float
 
 
+def _check_params(params: tuple, pid: PID, what: str) -> None:
+    bad = [p for p in params if p not in _PARAMS]
+    if bad or not params or len(set(params)) != len(params):
+        raise ValueError(f"{what}: params must be distinct names among {_PARAMS}, got "
+                         f"{params}.")
+    if "filter" in params:
+        if pid.sensor_filter is None:
+            raise ValueError(f"{what}: params has 'filter' but the PID has no sensor_filter; "
+                             "give it the section to start from (e.g. SensorFilter.section "
+                             "with equal zero and pole pairs: the identity).")
+        sp = pid.sensor_filter.section_parameters()  # ValueError unless a section
+        v = np.stack([np.asarray(sp[k]) for k in _SECTION])
+        if not np.all(np.isfinite(v) & (v > 0)):
+            raise ValueError(f"{what}: the sensor filter's section parameters must be finite "
+                             f"and > 0 to be tuned in logs, got {v.T.tolist()} (zero_hz, "
+                             "zero_damping, pole_hz, pole_damping per channel).")
+
+
+def _filter_theta(f: SensorFilter):
+    """(n, 4): logs of the section's zero and pole frequencies (Hz) and dampings."""
+    sp = f.section_parameters()
+    return jnp.log(jnp.stack([sp[k] for k in _SECTION], 1))
+
+
 def _with(pid: PID, params, values):
-    return eqx.tree_at(lambda p: tuple(getattr(p, n) for n in params), pid, tuple(values))
+    """``pid`` with the gains of ``params`` replaced by ``values``, and its sensor filter, for
+    ``'filter'``, by the section of the (n_s, 4) logs given (:func:`_filter_theta`; its DC gain
+    and prewarp kept)."""
+    gains = [(n, v) for n, v in zip(params, values, strict=True) if n != "filter"]
+    if gains:
+        pid = eqx.tree_at(lambda p: tuple(getattr(p, n) for n, _ in gains), pid,
+                          tuple(v for _, v in gains))
+    if "filter" in params:
+        f0 = pid.sensor_filter
+        sp = f0.section_parameters()
+        e = jnp.exp(values[params.index("filter")])
+        f = SensorFilter.section(e[:, 0], e[:, 1], e[:, 2], e[:, 3], dc_gain=sp["dc_gain"],
+                                 prewarp_rad_s=sp["prewarp_rad_s"], n=f0.n_channels)
+        pid = eqx.tree_at(lambda p: p.sensor_filter, pid, f)
+    return pid
 
 
 def tune_gla(g: LinearGustModel, pid0: PID, sensors: Sequence[str], actuators: Sequence[str],
@@ -243,13 +305,25 @@ def tune_gla(g: LinearGustModel, pid0: PID, sensors: Sequence[str], actuators: S
     balanced truncation). ``scale``: the gains' units for the optimizer, a dict of arrays
     broadcastable to (n_a, n_s) per gain name replacing the defaults (e.g. the critical gain
     per sensor for a MIMO law whose sensors have different units). Other keywords go to
-    :func:`gla_loss`."""
+    :func:`gla_loss`.
+
+    ``params`` may also hold ``'filter'``: ``pid0``'s sensor filter, one second-order section
+    per sensor (:meth:`SensorFilter.section`, e.g. the identity as equal zero and pole pairs),
+    is tuned with the gains, its design variables the logs of its zero and pole frequencies (Hz)
+    and dampings, (n_s, 4) divided by ``scale['filter']`` (default 1: a step of 0.05 moves a
+    frequency or a damping by 5 %), its DC gain and prewarp kept; the filter's poles stay
+    in the left half-plane (positive dampings), the margin loop scales the gains only (the
+    filter is part of the plant the margin is taken on); its values per iterate are in
+    ``history['filter']`` (:class:`TuningResult`). The filter's margin in the reported
+    figures is that of the validation model: on a ROM, whose open spectral radius differs from
+    the full model's, hold a slightly larger ``gain_margin`` than the one to be reported."""
     params = tuple(params)
-    bad = [p for p in params if p not in _GAINS]
-    if bad or not params:
-        raise ValueError(f"tune_gla: params must be among {_GAINS}, got {params}.")
+    _check_params(params, pid0, "tune_gla")
     if _concrete(pid0.Kp) is None:
         raise ValueError("tune_gla: pid0 must have concrete gains (call it outside jit).")
+    unknown = set(scale or {}) - set(_PARAMS)
+    if unknown:
+        raise ValueError(f"tune_gla: scale keys must be among {_PARAMS}, got {sorted(unknown)}.")
     optimizer = optax.adam(0.05) if optimizer is None else optimizer
     loss = gla_loss(g, pid0, sensors, actuators, lengths, intensity, n_steps, load=load,
                     darpa_width=darpa_width, limit_rad=limit_rad,
@@ -258,13 +332,19 @@ def tune_gla(g: LinearGustModel, pid0: PID, sensors: Sequence[str], actuators: S
     lengths = np.atleast_1d(np.asarray(lengths, float))
     k_p = float(limit_rad) / float(jnp.max(loss.open_peak))
     tau = float(np.mean(lengths)) / float(g.u_inf)
-    scale = {"Kp": k_p, "Ki": k_p / tau, "Kd": k_p * tau} | {
+    scale = {"Kp": k_p, "Ki": k_p / tau, "Kd": k_p * tau, "filter": 1.0} | {
         k: jnp.asarray(v, jnp.float64) for k, v in (scale or {}).items()}
-    theta0 = tuple(getattr(pid0, n) / scale[n] for n in params)
+
+    def value_of(name):
+        return _filter_theta(pid0.sensor_filter) if name == "filter" else getattr(pid0, name)
+
+    theta0 = tuple(value_of(n) / scale[n] for n in params)
+
+    def law(theta):
+        return _with(pid0, params, [t * scale[n] for t, n in zip(theta, params, strict=True)])
 
     def objective(theta, loss):
-        return loss(_with(pid0, params, [t * scale[n] for t, n in zip(theta, params,
-                                                                       strict=True)]))
+        return loss(law(theta))
 
     @eqx.filter_jit
     def step(theta, opt_state, loss):
@@ -290,6 +370,9 @@ def tune_gla(g: LinearGustModel, pid0: PID, sensors: Sequence[str], actuators: S
         theta, opt_state = new_theta, new_state
     hist = {k: np.asarray(jnp.stack(v)) for k, v in hist.items()}
     wall_s = time.perf_counter() - t_start
+    for i, n in enumerate(params):
+        v = np.stack([np.asarray(t[i]) for t in thetas]) * np.asarray(scale[n])
+        hist[n] = np.exp(v) if n == "filter" else v
     r = float(loss.stability_radius)
     ok = ((hist["command_peak"] <= float(limit_rad))
           & (hist["rate_peak"] <= float(rate_limit_rad_s)) & (hist["radius"] <= r)
@@ -297,10 +380,9 @@ def tune_gla(g: LinearGustModel, pid0: PID, sensors: Sequence[str], actuators: S
     worst = np.max(hist["peak"] / np.asarray(loss.open_peak)[None], axis=1)
     feasible = bool(np.any(ok))
     best = int(np.argmin(np.where(ok, worst, np.inf))) if feasible else n_iterations
-    pid = _with(pid0, params, [t * scale[n] for t, n in zip(thetas[best], params, strict=True)])
-    return _report(validate if validate is not None else g, pid, sensors, actuators, lengths,
-                   intensity, n_steps, darpa_width, load, hist, best, feasible, wall_s,
-                   compile_s, float(gain_margin))
+    return _report(validate if validate is not None else g, law(thetas[best]), sensors,
+                   actuators, lengths, intensity, n_steps, darpa_width, load, hist, best,
+                   feasible, wall_s, compile_s, float(gain_margin))
 
 
 # factors on the tuned gains strictly between 1 and gain_margin (geometric) at which the
