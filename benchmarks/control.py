@@ -12,12 +12,19 @@ over ``--lengths`` 1-cos gusts of 10-120 m, ``--steps`` steps each, on the full 
 and on its balanced truncation (the model :func:`~jaxsharp.control.tune_gla` is meant to tune
 on), and of the MIMO law of tests/test_control_gla.py (root bending moment and tip deflection
 -> symmetric ailerons, a filtered RBM derivative, at half its simultaneous critical factor;
-gradient with respect to Kp and Kd) on the same models. Each row: compile (first call minus a
+gradient with respect to Kp and Kd) on the same models, and of a P law through a sensor filter
+tuned with it (``tune_gla(params=("Kp", "filter"))``: gradient with respect to Kp and the
+section's four log design variables; the section started at the identity, 4 Hz / 0.2 both, and
+0.35 of the P law's critical gain). Each row: compile (first call minus a
 steady call), median steady wall time of
 ``--repeats`` calls, and the compiled program's temporary memory (XLA's memory analysis; the
 march keeps every step's state for the reverse pass). ``grad / loss`` is the ratio of the
 steady times, measured in the same run. Targets (issue 12): gradient <= 5x the loss; a whole
-tuning run under 2 minutes after compilation on the 2-core machine.
+tuning run under 2 minutes after compilation on the 2-core machine. Then the tuning runs: the
+P law on the ROM over the ``--lengths`` gusts, and the filter with the gain (the slow test
+test_tuning_the_filter_reaches_80_percent's settings: clipped Adam 0.05, 60 iterations,
+gain margin 2.1 on the ROM, the exact stability hinge) at the critical gust, 200 steps.
+``--laws`` picks the rows (default all).
 """
 
 from __future__ import annotations
@@ -50,6 +57,8 @@ def main(argv=None) -> int:
     p.add_argument("--lengths", type=int, default=5)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--iterations", type=int, default=60)
+    p.add_argument("--laws", default="P,MIMO,filter",
+                   help="comma-separated rows among P, MIMO, filter")
     args = p.parse_args(argv)
 
     import equinox as eqx
@@ -59,7 +68,8 @@ def main(argv=None) -> int:
     import optax
 
     from jaxsharp.cases import HALE_SPEED, hale
-    from jaxsharp.control import PID, closed_loop_stability, gla_loss, tune_gla
+    from jaxsharp.control import PID, SensorFilter, closed_loop_stability, gla_loss, tune_gla
+    from jaxsharp.control._tuning import _filter_theta, _with
     from jaxsharp.coupled import trim
     from jaxsharp.encounter import balanced_truncation, linear_gust_model
 
@@ -109,29 +119,31 @@ def main(argv=None) -> int:
         c_lo, c_hi = ((c_lo, mid) if closed_loop_stability(g, scaled(mid), s2, A).new_unstable
                       else (mid, c_hi))
     mimo = scaled(0.5 * c_lo)
-    laws = (("P", pid, S, ("Kp",)), ("MIMO", mimo, s2, ("Kp", "Kd")))
+    filtered = PID(-0.35 * lo, sensor_filter=SensorFilter.section(4.0, 0.2, 4.0, 0.2))
+    f_params = ("Kp", "filter")
+    f_kw = {"gain_margin": 2.1, "stability_power": 1}
+    chosen = set(args.laws.split(","))
+    laws = [law for law in (("P", pid, S, ("Kp",), {}), ("MIMO", mimo, s2, ("Kp", "Kd"), {}),
+                            ("filter", filtered, S, f_params, f_kw)) if law[0] in chosen]
 
     head = (f"{'row':<34}{'compile s':>10}{'steady s':>10}{'temp MB':>9}{'grad/loss':>10}")
     print(head)
     print("-" * len(head))
-    for law, pid_, sens, params in laws:
+    for law, pid_, sens, params, kw in laws:
         for name, model_ in (("full", g), ("ROM", rom)):
             loss = gla_loss(model_, pid_, sens, A, lengths, intensity, args.steps,
-                            params=params)
-
-            def grads(lo_, p_, params=params):
-                d = eqx.filter_grad(lambda q: lo_(q)[0])(p_)
-                return tuple(getattr(d, k) for k in params)
+                            params=params, **kw)
 
             def of(gains, lo_, pid_=pid_, params=params):
-                return lo_(eqx.tree_at(lambda p_: tuple(getattr(p_, k) for k in params), pid_,
-                                       gains))[0]
+                # the design variables tune_gla descends: gains, and the section's logs
+                return lo_(_with(pid_, params, gains))[0]
 
-            value = eqx.filter_jit(lambda lo_, p_: lo_(p_)[0])
-            grad = eqx.filter_jit(grads)
-            c_v, t_v = _timed(lambda: value(loss, pid_), args.repeats)  # noqa: B023
-            c_g, t_g = _timed(lambda: grad(loss, pid_), args.repeats)  # noqa: B023
-            gains = tuple(getattr(pid_, k) for k in params)
+            gains = tuple(_filter_theta(pid_.sensor_filter) if k == "filter"
+                          else getattr(pid_, k) for k in params)
+            value = eqx.filter_jit(of)
+            grad = eqx.filter_jit(jax.grad(of))
+            c_v, t_v = _timed(lambda: value(gains, loss), args.repeats)  # noqa: B023
+            c_g, t_g = _timed(lambda: grad(gains, loss), args.repeats)  # noqa: B023
             m_v = _temp_mb(jax.jit(of), gains, loss)
             m_g = _temp_mb(jax.jit(jax.grad(of)), gains, loss)
             row = f"{law} loss, {name} ({model_.n_states} states)"
@@ -139,15 +151,35 @@ def main(argv=None) -> int:
             print(f"{law + ' gradient, ' + name:<34}{c_g:>10.1f}{t_g:>10.3f}{m_g:>9.1f}"
                   f"{t_g / t_v:>9.2f}x", flush=True)
 
-    t0 = time.perf_counter()
-    res = tune_gla(rom, pid, S, A, lengths, intensity, args.steps, params=("Kp",),
-                   optimizer=optax.adam(0.01), n_iterations=args.iterations, validate=g)
-    wall = time.perf_counter() - t0
-    print(f"tuning on the ROM: {args.iterations} iterations, {res.wall_s:.1f} s loop "
-          f"({res.compile_s:.1f} s of it the first step, compile included; "
-          f"{res.wall_s - res.compile_s:.1f} s after), {wall:.1f} s with the validation on "
-          f"the full model; design-load reduction {res.design_reduction_percent:.1f} %, "
-          f"max aileron {res.max_command_deg:.2f} deg, feasible {res.feasible}")
+    if "P" in chosen:
+        t0 = time.perf_counter()
+        res = tune_gla(rom, pid, S, A, lengths, intensity, args.steps, params=("Kp",),
+                       optimizer=optax.adam(0.01), n_iterations=args.iterations, validate=g)
+        wall = time.perf_counter() - t0
+        print(f"tuning on the ROM: {args.iterations} iterations, {res.wall_s:.1f} s loop "
+              f"({res.compile_s:.1f} s of it the first step, compile included; "
+              f"{res.wall_s - res.compile_s:.1f} s after), {wall:.1f} s with the validation on "
+              f"the full model; design-load reduction {res.design_reduction_percent:.1f} %, "
+              f"max aileron {res.max_command_deg:.2f} deg, feasible {res.feasible}")
+    if "filter" in chosen:
+        from jaxsharp.encounter import critical_gust_length
+
+        crit = float(critical_gust_length(g, intensity, 200,
+                                          lengths=jnp.arange(10.0, 150.0, 5.0)).length)
+        t0 = time.perf_counter()
+        res = tune_gla(rom, filtered, S, A, [crit], intensity, 200, params=f_params,
+                       optimizer=optax.chain(optax.clip_by_global_norm(1.0), optax.adam(0.05)),
+                       n_iterations=60, validate=g, margin_tol=0.0, **f_kw)
+        wall = time.perf_counter() - t0
+        sp = {k: round(float(v[0]), 4) for k, v in
+              res.pid.sensor_filter.section_parameters().items()}
+        print(f"filter + Kp tuning on the ROM at the critical {crit:.1f} m gust: 60 iterations, "
+              f"{res.wall_s:.1f} s loop ({res.compile_s:.1f} s first step; "
+              f"{res.wall_s - res.compile_s:.1f} s after), {wall:.1f} s with the validation; "
+              f"best iterate {res.best}, feasible {res.feasible}; full model reduction "
+              f"{float(res.reduction_percent[0]):.2f} %, {res.max_command_deg:.2f} deg, "
+              f"{res.max_rate_deg_s:.1f} deg/s; Kp {float(res.pid.Kp[0, 0]):.4e} "
+              f"({abs(float(res.pid.Kp[0, 0])) / lo:.3f} of the critical P gain), section {sp}")
     print(f"targets: gradient <= 5x the loss; tuning < 120 s after compilation. Load average "
           f"at the end {os.getloadavg()[0]:.1f}")
     return 0
