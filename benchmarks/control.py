@@ -25,6 +25,11 @@ P law on the ROM over the ``--lengths`` gusts, and the filter with the gain (the
 test_tuning_the_filter_reaches_80_percent's settings: clipped Adam 0.05, 60 iterations,
 gain margin 2.1 on the ROM, the exact stability hinge) at the critical gust, 200 steps.
 ``--laws`` picks the rows (default all).
+
+``--pitch-rate`` instead: the P law at half its critical gain (and at a tenth) on the M = 4,
+U dt = c/4, 48-row mesh (benchmarks/gust_convergence.py's ``m4dt4``, 870 states): the peaks of
+the RBM, tip deflection, vertical velocity and pitch rate at the critical gust, open and closed
+(README's pitch-rate sentence; about 4 minutes, 3 GB).
 """
 
 from __future__ import annotations
@@ -59,7 +64,11 @@ def main(argv=None) -> int:
     p.add_argument("--iterations", type=int, default=60)
     p.add_argument("--laws", default="P,MIMO,filter",
                    help="comma-separated rows among P, MIMO, filter")
+    p.add_argument("--pitch-rate", action="store_true",
+                   help="only the P law's pitch rate on the M = 4, U dt = c/4 mesh")
     args = p.parse_args(argv)
+    if args.pitch_rate:
+        return pitch_rate_m4()
 
     import equinox as eqx
     import jax
@@ -182,6 +191,61 @@ def main(argv=None) -> int:
               f"({abs(float(res.pid.Kp[0, 0])) / lo:.3f} of the critical P gain), section {sp}")
     print(f"targets: gradient <= 5x the loss; tuning < 120 s after compilation. Load average "
           f"at the end {os.getloadavg()[0]:.1f}")
+    return 0
+
+
+def pitch_rate_m4() -> int:
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxsharp.encounter as en
+    import jaxsharp.linear as jl
+    from jaxsharp.cases import HALE_SPEED, hale
+    from jaxsharp.control import (
+        PID,
+        closed_loop_encounter,
+        closed_loop_stability,
+        critical_loop_gain,
+    )
+    from jaxsharp.coupled import trim
+    from jaxsharp.gust import Uniform
+
+    t0 = time.perf_counter()
+    model = hale(**{**MESHES["small"], "m_chordwise": 4})
+    sol = trim(model, jnp.asarray(HALE_SPEED))
+    dt = 0.25 / HALE_SPEED  # a quarter chord (one panel) a step, 1 m chord
+    lin = jl.linearize_trimmed_aircraft(model, HALE_SPEED, m_wake=48, dt=dt, trim_solution=sol,
+                                        check_equilibrium=False, gust=True)
+    g = en.gust_model_from_linearization(lin.system, model, lin.state, HALE_SPEED)
+    intensity, n = 0.01 * HALE_SPEED, int(round(20.0 / 3.0 / dt))
+    crit = en.critical_gust_length(g, intensity, n, lengths=jnp.arange(10.0, 201.0, 5.0))
+    length = float(crit.length)
+    n1 = int(round(1.7 / dt))
+    step = jnp.zeros((n1, len(g.inputs))).at[:, g.input_index(A)].set(np.deg2rad(1.0))
+    effect = float(en.linear_encounter(g, Uniform(jnp.zeros(3)), n1, inputs=step,
+                                       sensors=S)["root_bending_moment"][-1])
+    sign = float(np.sign(effect))
+    k_c = critical_loop_gain(g, PID(sign), S, A, lo=1e-4, hi=5e-2, rtol=1e-3)
+    print(f"M = 4, U dt = c/4: {g.n_states} states, critical gust {length:.2f} m (peak dRBM "
+          f"{float(crit.peak):.3f} N m), +1 deg aileron_sym: dRBM {effect:+.2f} N m after "
+          f"1.7 s, critical |Kp| {k_c:.4e} rad/(N m); {time.perf_counter() - t0:.0f} s")
+    out = ("root_bending_moment", "tip_deflection", "vertical_velocity_g", "pitch_rate")
+    field = en.one_minus_cosine(g, intensity, length)
+    op = en.linear_encounter(g, field, n, sensors=out)
+    for frac in (0.5, 0.1):
+        pid = PID(sign * frac * k_c)
+        cl = closed_loop_encounter(g, pid, S, A, field, n, outputs=out)
+        for name in out:
+            a, b = float(en.peak(op, name)), float(en.peak(cl, name))
+            print(f"{frac} x critical: {name:20s} open {a:10.4g} closed {b:10.4g} "
+                  f"({100 * (b / a - 1):+.1f} %)")
+        q_o, q_c = np.asarray(op["pitch_rate"]), np.asarray(cl["pitch_rate"])
+        i, j = int(np.argmax(np.abs(q_o))), int(np.argmax(np.abs(q_c)))
+        print(f"  pitch-rate peak open {np.rad2deg(q_o[i]):+.4f} deg/s at {float(op.ts[i]):.2f} "
+              f"s, closed {np.rad2deg(q_c[j]):+.4f} deg/s at {float(cl.ts[j]):.2f} s; aileron "
+              f"{np.rad2deg(float(jnp.max(jnp.abs(cl.commands)))):.2f} deg; new unstable "
+              f"{closed_loop_stability(g, pid, S, A).new_unstable}")
+    print(f"{time.perf_counter() - t0:.0f} s")
     return 0
 
 

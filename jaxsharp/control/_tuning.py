@@ -21,7 +21,7 @@ them). The limits are penalties (the KS upper bound makes them conservative by a
 ``log(n_eff) / rho``); the result reports the exact peaks. With ``stability_power=1`` the
 stability term is the hinge ``relu(|z_i|^2 - r^2)`` itself, an exact penalty (zero inside,
 a finite slope at the boundary): the squared hinge's slope vanishes at the boundary, and for an
-eigenvalue the gains move slowly (the hale's UVLM pair at 13.5 Hz, |z| up by 2e-4 per unit
+eigenvalue the gains move slowly (the hale's UVLM pair at 13.5 Hz, |z| up by 4.5e-4 per unit
 factor on the gains) it balances the load's gradient only well outside ``r``.
 
 :func:`tune_gla` descends ``J`` with an optax optimizer on the gains scaled to O(1)
