@@ -30,6 +30,16 @@ strongly coupled march (CPU s, side by side), level 0 compiles in 32 s and runs 
 options on a top-level jit only: a march called inside another jit (or grad, vmap) runs a twin
 program without them (``coupled._system._run_march``). Unset, these programs compile exactly as
 every other one (same compile options, same persistent-cache keys).
+
+``jaxsharp demo`` runs each of its programs once or a few times, so compilation is nearly all
+of its first run: :func:`prefer_cheap_compile` gives its process the test suite's settings,
+XLA's backend level 0 with LLVM's expensive passes off for every program (:data:`CHEAP_FLAGS`
+added to ``XLA_FLAGS``) and level 3 for the time marches (``JAXSHARP_MARCH_XLA_OPT=3``).
+Measured on the demo with an empty cache (the shared 2-core machine, load 5-6, README): 296
+-> 192 CPU s; the linearization's matrices agree with level 3's to 2e-15. An
+``XLA_FLAGS`` that already sets an optimisation level, ``JAXSHARP_XLA_FLAGS=0``, or a
+``JAXSHARP_MARCH_XLA_OPT`` of the user's own are kept. Importing jaxsharp creates no JAX array,
+so the CPU client does not exist yet when the command line is read.
 """
 
 from __future__ import annotations
@@ -52,6 +62,29 @@ def march_jit_kwargs(environ=os.environ) -> dict:
     level = int(raw)
     return {"compiler_options": {"xla_backend_optimization_level": level,
                                  "xla_llvm_disable_expensive_passes": level == 0}}
+
+
+CHEAP_FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+
+
+def prefer_cheap_compile(environ=os.environ) -> bool:
+    """For a process whose programs run once or a few times each (module docstring): add
+    :data:`CHEAP_FLAGS` to ``XLA_FLAGS`` and default ``JAXSHARP_MARCH_XLA_OPT`` to 3; True if
+    the flags were added. Effective only before JAX creates its CPU client (it reads
+    ``XLA_FLAGS`` once): afterwards it changes nothing and returns False."""
+    if environ.get("JAXSHARP_XLA_FLAGS", "1").strip().lower() in _OFF:
+        return False
+    flags = environ.get("XLA_FLAGS", "")
+    if "xla_backend_optimization_level" in flags:
+        return False
+    if environ is os.environ:
+        from jax._src import xla_bridge
+
+        if xla_bridge.backends_are_initialized():
+            return False
+    environ["XLA_FLAGS"] = f"{flags} {CHEAP_FLAGS}".strip()
+    environ.setdefault("JAXSHARP_MARCH_XLA_OPT", "3")
+    return True
 
 
 def configure_xla_flags(environ=os.environ) -> bool:

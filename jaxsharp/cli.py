@@ -444,8 +444,11 @@ def cmd_aero(args) -> int:
     return 0
 
 
-def trim_result(name: str, rigid: bool = False, u_inf: float | None = None) -> dict:
-    """Trimmed level flight of a built-in free-flying case (quasi-Newton trim, steady VLM)."""
+def trim_result(name: str, rigid: bool = False, u_inf: float | None = None, *,
+                mesh: dict | None = None) -> dict:
+    """Trimmed level flight of a built-in free-flying case (quasi-Newton trim, steady VLM);
+    ``mesh``: the case builder's mesh options (e.g. ``n_wing``, ``m_chordwise``; default the
+    case's own mesh)."""
     import jax.numpy as jnp
 
     from .coupled import trim, wing_summary
@@ -454,9 +457,9 @@ def trim_result(name: str, rigid: bool = False, u_inf: float | None = None) -> d
     if not model.free_flying:
         raise SystemExit(f"jaxsharp: case '{name}' is a clamped wing; trim needs a free-flying "
                          "aircraft (e.g. hale).")
-    if rigid:
-        # the same aircraft with all stiffness x 1e3 (as the hale-rigid case)
-        model = _case(name, stiffness_factor=1e3)
+    if rigid or mesh:
+        # rigid: the same aircraft with all stiffness x 1e3 (as the hale-rigid case)
+        model = _case(name, **(mesh or {}), **({"stiffness_factor": 1e3} if rigid else {}))
     speed = _speed(name, u_inf, 30.0)
     _log(f"trimming '{name}'{' (rigid)' if rigid else ''} at {speed} m/s "
          "(the first call compiles, ~30-60 s)")
@@ -1647,25 +1650,26 @@ def demo_result() -> dict:
                              "residual_norm": float(sol.residual_norm)}
     _log("[3/8] Patil wing: steady rigid aerodynamics at 2 deg, 25 m/s")
     out["patil_aero"] = aero_result("patil-wing", 2.0, 25.0)
-    _log("[4/8] HALE test aircraft: trimmed level flight at 30 m/s, 20 km")
-    out["hale_trim"] = trim_result("hale")
-    _log("[5/8] HALE aircraft: open-loop stability, flexible (linearized at trim, coarse mesh)")
-    out["hale_stability"] = stability_result("hale", n_wing=8, n_tail=2, n_fin=1, n_fuselage=2,
-                                             m_chordwise=1, wake_chords=12.0,
+    # one coarse mesh for every aircraft stage: its trim compiles once, and the stability,
+    # gust sweep and tuning share one compiled linearization
+    small = dict(n_wing=8, n_tail=2, n_fin=1, n_fuselage=2, m_chordwise=1)
+    _log("[4/8] HALE test aircraft: trimmed level flight at 30 m/s, 20 km (coarse mesh)")
+    out["hale_trim"] = trim_result("hale", mesh=small)
+    out["hale_trim"]["mesh"] = small
+    _log("[5/8] HALE aircraft: open-loop stability, flexible (linearized at trim)")
+    out["hale_stability"] = stability_result("hale", **small, wake_chords=12.0,
                                              check_equilibrium=False)
     _log("[6/8] HALE aircraft: critical 1-cos gust length, linear model (one vmapped sweep)")
-    out["hale_gust_sweep"] = gust_sweep_result("hale", lengths=(10.0, 200.0, 10.0), n_wing=8,
-                                               n_tail=2, n_fin=1, n_fuselage=2, m_chordwise=1,
+    out["hale_gust_sweep"] = gust_sweep_result("hale", lengths=(10.0, 200.0, 10.0), **small,
                                                wake_chords=12.0)
-    _log("[7/8] HALE aircraft: nonlinear flight through a 1-cos gust from trim (coarse mesh)")
+    _log("[7/8] HALE aircraft: nonlinear flight through a 1-cos gust from trim")
     out["hale_gust"] = simulate_aircraft_result(
-        "hale", duration=3.0, m_chordwise=2, n_wing=8, gust_amplitude=0.01 * 30.0,
-        gust_length=48.0, elevator_doublet_deg=0.0, chunk=60)
+        "hale", duration=3.0, m_chordwise=small["m_chordwise"], n_wing=small["n_wing"],
+        gust_amplitude=0.01 * 30.0, gust_length=48.0, elevator_doublet_deg=0.0, chunk=90)
     _log("[8/8] HALE aircraft: gust-load alleviation, root bending moment -> symmetric "
          "ailerons, gain tuned by optax through the closed-loop gust simulation")
-    out["hale_gla"] = tune_result("hale", lengths=(20.0, 100.0, 20.0), n_wing=8, n_tail=2,
-                                  n_fin=1, n_fuselage=2, m_chordwise=1, wake_chords=12.0,
-                                  iterations=40)
+    out["hale_gla"] = tune_result("hale", lengths=(20.0, 100.0, 20.0), **small,
+                                  wake_chords=12.0, iterations=40)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
 
@@ -1689,10 +1693,13 @@ def cmd_demo(args) -> int:
         print(f"\nSteady VLM at alpha = 2 deg, 25 m/s (mirror image at the root): CL = "
               f"{a['cl']:.4f}, CDi = {a['cdi']:.5f}, lift = {a['lift_n']:.1f} N")
         t = r["hale_trim"]
-        print(f"\nHALE aircraft trimmed at {t['u_inf_m_s']} m/s: alpha = {t['alpha_deg']:.3f} deg,"
-              f" elevator = {t['elevator_deg']:.3f} deg, thrust = {t['thrust_n']:.3f} N per "
-              f"propeller, tip deflection = {t.get('tip_deflection_m', float('nan')):.3f} m, "
-              f"root bending = {t.get('root_element_bending_moment_n_m', float('nan')):.1f} N m")
+        nan = float("nan")
+        print(f"\nHALE aircraft trimmed at {t['u_inf_m_s']} m/s (coarse mesh: "
+              f"{t['mesh']['n_wing']} wing panels, M = {t['mesh']['m_chordwise']}): alpha = "
+              f"{t['alpha_deg']:.3f} deg, elevator = {t['elevator_deg']:.3f} deg, thrust = "
+              f"{t['thrust_n']:.3f} N per propeller, tip deflection = "
+              f"{t.get('tip_deflection_m', nan):.3f} m, root bending = "
+              f"{t.get('root_element_bending_moment_n_m', nan):.1f} N m")
         st = r["hale_stability"]
         print(f"\nHALE open-loop stability at {st['u_inf_m_s']} m/s ({st['n_states']} states, "
               f"coarse mesh; seed: flexible short period -2.18 +- 1.57i, Dutch roll "
@@ -1999,7 +2006,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Parse and check the command line (a bad one exits with code 2 and one line on stderr
-    before anything is built or compiled), then run the command."""
+    before anything is built or compiled), then run the command. ``jaxsharp demo`` compiles
+    at XLA's cheapest level but for its time march (:func:`jaxsharp._xla.prefer_cheap_compile`;
+    in a fresh process only: the CPU client does not exist yet)."""
+    if (sys.argv[1:] if argv is None else list(argv))[:1] == ["demo"]:
+        from ._xla import prefer_cheap_compile
+
+        prefer_cheap_compile()
     args, unknown = build_parser().parse_known_args(argv)
     if unknown:
         problem = (f"unrecognized arguments: {' '.join(unknown)} (see '{args.parser.prog} "

@@ -10,7 +10,13 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from jaxsharp._xla import FLAG, configure_xla_flags, march_jit_kwargs
+from jaxsharp._xla import (
+    CHEAP_FLAGS,
+    FLAG,
+    configure_xla_flags,
+    march_jit_kwargs,
+    prefer_cheap_compile,
+)
 
 
 def test_flag_added_to_empty_and_to_existing_flags():
@@ -82,3 +88,50 @@ def test_flag_reaches_the_compiler_in_a_fresh_process(tmp_path):
     off = _child(tmp_path, JAXSHARP_XLA_FLAGS="0")
     assert off["flags"] is None and off["sum"] == on["sum"]
     assert len(off["entries"]) == 2  # a second key: the flag changed what XLA was asked
+
+
+def test_cheap_compile_for_the_demo():
+    """prefer_cheap_compile: level 0 for every program, 3 for the marches, unless the user chose."""
+    env = {"XLA_FLAGS": FLAG}
+    assert prefer_cheap_compile(env)
+    assert env == {"XLA_FLAGS": f"{FLAG} {CHEAP_FLAGS}", "JAXSHARP_MARCH_XLA_OPT": "3"}
+    assert not prefer_cheap_compile(env) and env["XLA_FLAGS"].count(CHEAP_FLAGS) == 1
+    own = {"XLA_FLAGS": "--xla_backend_optimization_level=2", "JAXSHARP_MARCH_XLA_OPT": "1"}
+    assert not prefer_cheap_compile(own)
+    assert own == {"XLA_FLAGS": "--xla_backend_optimization_level=2",
+                   "JAXSHARP_MARCH_XLA_OPT": "1"}
+    march = {"JAXSHARP_MARCH_XLA_OPT": "0"}
+    assert prefer_cheap_compile(march) and march["JAXSHARP_MARCH_XLA_OPT"] == "0"
+    off = {"JAXSHARP_XLA_FLAGS": "off"}
+    assert not prefer_cheap_compile(off) and off == {"JAXSHARP_XLA_FLAGS": "off"}
+
+
+_CHILD_IMPORT = """
+import json, os
+from jax._src import xla_bridge
+import jaxsharp, jaxsharp.cli, jaxsharp.figures, jaxsharp.io
+jaxsharp.cli.build_parser().parse_args(["demo"])
+before = xla_bridge.backends_are_initialized()
+from jaxsharp._xla import prefer_cheap_compile
+added = prefer_cheap_compile()
+import jax, jax.numpy as jnp
+x = jax.jit(lambda x: jnp.sin(x) @ x)(jnp.ones((3, 3)))
+print(json.dumps({"before": before, "added": added, "flags": os.environ.get("XLA_FLAGS"),
+                  "march": os.environ.get("JAXSHARP_MARCH_XLA_OPT"), "sum": float(x.sum()),
+                  "again": prefer_cheap_compile()}))
+"""
+
+
+def test_importing_jaxsharp_leaves_the_cpu_client_to_the_command(tmp_path):
+    """Importing jaxsharp and reading the command line create no JAX array, so `jaxsharp demo`
+    can still set XLA_FLAGS; once the client exists prefer_cheap_compile does nothing."""
+    clean = {k: v for k, v in os.environ.items()
+             if not k.startswith(("JAXSHARP_", "JAX_COMPILATION_CACHE", "XLA_FLAGS"))}
+    clean |= {"JAX_PLATFORMS": "cpu", "JAXSHARP_COMPILATION_CACHE": "0"}
+    out = subprocess.run([sys.executable, "-c", _CHILD_IMPORT], env=clean, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert not r["before"] and r["added"] and not r["again"]
+    assert r["flags"] == f"{FLAG} {CHEAP_FLAGS}" and r["march"] == "3"
+    assert r["sum"] == pytest.approx(27 * float(jnp.sin(1.0)), rel=1e-14)

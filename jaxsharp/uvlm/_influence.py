@@ -27,7 +27,7 @@ import numpy as np
 
 from ._biot_savart import segment_velocity_pairs
 
-_REFLECT = jnp.array([1.0, -1.0, 1.0])
+_REFLECT = np.array([1.0, -1.0, 1.0])  # numpy: importing jaxsharp creates no JAX array
 PAIR_BUDGET = 2**20  # target-segment pairs evaluated in one block before chunking the targets
 
 
