@@ -1429,6 +1429,19 @@ def cmd_tune(args) -> int:
     return 0
 
 
+def design_gust_constraint(bound_n_m: float, intensity: float | None = None,
+                           steps_per_panel: int = 2):
+    """The :class:`jaxsharp.design.GustConstraint` of ``jaxsharp design --gust-bound``: the
+    gust model at ``steps_per_panel`` time steps per chordwise panel (``dt = c / (M U
+    steps_per_panel)``) with a frozen wake 8 panel chords long (``m_wake = 8 steps_per_panel``
+    rows). Two steps resolve the small hale's antisymmetric in-plane wing bending mode, which
+    one step puts at Re s = +0.11 1/s (README, structural design)."""
+    from .design import GustConstraint
+
+    n = int(steps_per_panel)
+    return GustConstraint(bound_n_m, intensity=intensity, steps_per_panel=n, m_wake=8 * n)
+
+
 def design_result(name: str, *, u_inf: float | None = None, n_wing: int = 8, n_tail: int = 2,
                   n_fin: int = 1, n_fuselage: int = 2, m_chordwise: int = 1,
                   wake_chords: float = 8.0, wing_elements: int = 4, wing_chordwise: int = 4,
@@ -1437,7 +1450,7 @@ def design_result(name: str, *, u_inf: float | None = None, n_wing: int = 8, n_t
                   max_iterations: int = 30, check: bool = True,
                   gust_bound: float | None = None, gust_intensity: float | None = None,
                   joint: bool = False, aileron_limit_deg: float = 10.0,
-                  sigma_max: float = -0.002) -> dict:
+                  sigma_max: float = -0.002, steps_per_panel: int = 2) -> dict:
     """Minimum box-spar mass of the aircraft's wing (:func:`jaxsharp.design.optimize`): the
     hale box spar (:func:`jaxsharp.design.hale_spar`) with log-polynomial skin and web laws of
     ``n_coefficients`` coefficients, flutter (unless not ``flutter``) and divergence of the
@@ -1446,12 +1459,13 @@ def design_result(name: str, *, u_inf: float | None = None, n_wing: int = 8, n_t
     ``min_gauge_mm`` thick; the optimum re-trimmed on the default-size aircraft's finer mesh
     (``check``). ``gust_bound`` (N m): peak gust root bending moment deviation bound
     (:class:`jaxsharp.design.GustConstraint`: 1-cos gusts of 30, 46 and 70 m, peak
-    ``gust_intensity`` m/s, default 0.01 U); ``joint``: the root-bending-moment -> aileron_sym
+    ``gust_intensity`` m/s, default 0.01 U; ``steps_per_panel`` time steps per chordwise panel
+    and the frozen wake 8 panel chords long, :func:`design_gust_constraint`); ``joint``: the
+    root-bending-moment -> aileron_sym
     P gain a design variable too (:class:`jaxsharp.design.GLADesign`: |aileron| <=
     ``aileron_limit_deg``, closed-loop eigenvalues left of ``sigma_max`` 1/s)."""
     from .design import (
         GLADesign,
-        GustConstraint,
         clamped_hale_wing,
         hale_baseline_design,
         hale_spar,
@@ -1473,8 +1487,8 @@ def design_result(name: str, *, u_inf: float | None = None, n_wing: int = 8, n_t
                    tip_deflection_max=tip_deflection_max, min_gauge_m=1e-3 * min_gauge_mm,
                    max_iter=max_iterations, check_mesh=check_mesh if check else None,
                    sweep_speeds=np.linspace(0.8, 2.4, 9) * speed, wake_chords=wake_chords,
-                   gust=None if gust_bound is None else GustConstraint(
-                       gust_bound, intensity=gust_intensity),
+                   gust=None if gust_bound is None else design_gust_constraint(
+                       gust_bound, gust_intensity, steps_per_panel),
                    gla=GLADesign(limit_deg=aileron_limit_deg, sigma_max=sigma_max)
                    if joint else None, log=_log)
     out = {"case": name, "u_inf_m_s": speed, "mesh": mesh, "joint": bool(joint),
@@ -1497,7 +1511,8 @@ def cmd_design(args) -> int:
                         min_gauge_mm=args.min_gauge_mm, max_iterations=args.iterations,
                         check=not args.no_check, gust_bound=args.gust_bound,
                         gust_intensity=args.gust_intensity, joint=args.joint,
-                        aileron_limit_deg=args.aileron_limit_deg, sigma_max=args.sigma_max)
+                        aileron_limit_deg=args.aileron_limit_deg, sigma_max=args.sigma_max,
+                        steps_per_panel=args.steps_per_panel)
 
     def fmt(x, spec=".3f"):
         return "-" if x is None else format(x, spec)
@@ -1934,6 +1949,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "30, 46, 70 m on the linear model)")
     de.add_argument("--gust-intensity", type=positive_float("m/s"), default=None,
                     help="1-cos gust peak (m/s, default 0.01 U)")
+    de.add_argument("--steps-per-panel", type=positive_int, default=2,
+                    help="gust model time steps per chordwise panel (default 2; 1 leaves the "
+                    "small hale's in-plane wing mode unresolved and unstable)")
     de.add_argument("--joint", action="store_true",
                     help="joint design: the RBM -> aileron_sym P gain a design variable too "
                     "(needs --gust-bound)")

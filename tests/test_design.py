@@ -429,6 +429,7 @@ def test_peak_gust_rbm_gradient_matches_fd(aircraft, spar):
     ("--gust-bound 40 --gust-intensity 5", "--gust-intensity: must be at most 3 m/s"),
     ("--gust-bound 40 --joint --sigma-max 0.1", "--sigma-max"),
     ("--gust-bound 40 --joint --aileron-limit-deg 45", "--aileron-limit-deg: at most 30"),
+    ("--gust-bound 40 --steps-per-panel 0", "--steps-per-panel"),
 ])
 def test_cli_design_gust_arguments_refused(argv, fragment, monkeypatch, capsys):
     """Bad gust / joint-design arguments: one line naming the argument, exit 2, nothing run."""
@@ -443,6 +444,21 @@ def test_cli_design_gust_arguments_refused(argv, fragment, monkeypatch, capsys):
     assert exc.value.code == 2
     line = capsys.readouterr().err.strip()
     assert "\n" not in line and fragment in line, line
+
+
+def test_cli_design_steps_per_panel_reach_the_gust_model(monkeypatch):
+    """--steps-per-panel (default 2) reaches design_result, whose GustConstraint steps that many
+    times per panel with the wake kept 8 panel chords long."""
+    from jaxsharp import cli
+
+    seen = []
+    monkeypatch.setattr(cli, "design_result", lambda *a, **k: seen.append(k) or {})
+    monkeypatch.setattr(cli, "_emit", lambda *a, **k: None)
+    for argv, n in (([], 2), (["--steps-per-panel", "3"], 3)):
+        assert cli.main(["design", "hale", "--gust-bound", "40", *argv]) == 0
+        assert seen[-1]["steps_per_panel"] == n
+        g = cli.design_gust_constraint(40.0, None, seen[-1]["steps_per_panel"])
+        assert (g.steps_per_panel, g.m_wake, g.bound_n_m) == (n, 8 * n, 40.0)
 
 
 def test_gust_settings_validate():
