@@ -914,13 +914,15 @@ _FLUTTER_SPEEDS = {"patil-wing": (20.0, 44.0, 4.0), "goland-wing": (100.0, 200.0
 
 def flutter_result(name: str, *, u_min: float | None = None, u_max: float | None = None,
                    u_step: float | None = None, n_elements: int = 8, m_chordwise: int = 8,
-                   wake_chords: float = 12.0) -> dict:
+                   wake_chords: float = 12.0, alpha_deg: float | None = None) -> dict:
     """Flutter and divergence of a built-in clamped wing by :func:`jaxsharp.linear.wing_flutter`
     (coupled UVLM + beam step linearized about the undeformed wing at zero incidence at every
-    speed of the sweep; every crossing checked for convergence in the time step, the branch
-    named by its structural content); divergence from the steady aeroelastic eigenproblem
-    (:func:`jaxsharp.coupled.static_divergence_speed`: exact, whether or not the sweep reaches
-    it). Coarse by default; refine with ``n_elements``, ``m_chordwise``, ``u_step``."""
+    speed of the sweep, or with ``alpha_deg`` about its static aeroelastic equilibrium at that
+    incidence, solved at each speed; every crossing checked for convergence in the time step,
+    the branch named by its structural content); divergence from the steady aeroelastic
+    eigenproblem of the undeformed wing (:func:`jaxsharp.coupled.static_divergence_speed`:
+    exact, whether or not the sweep reaches it). Coarse by default; refine with
+    ``n_elements``, ``m_chordwise``, ``u_step``."""
     from .coupled import static_divergence_speed
     from .linear import wing_flutter
 
@@ -939,9 +941,21 @@ def flutter_result(name: str, *, u_min: float | None = None, u_max: float | None
     _log(f"flutter of '{name}': {len(speeds)} speeds {lo:g}..{hi:g} m/s, {n_elements} "
          f"elements, M = {m_chordwise} (the first speed compiles, ~1-2 min)")
     t0 = time.perf_counter()
-    res = wing_flutter(model, speeds, wake_chords=wake_chords, log=_log)
+    alpha = None if alpha_deg is None else float(np.deg2rad(alpha_deg))
+    try:
+        res = wing_flutter(model, speeds, wake_chords=wake_chords, alpha=alpha, log=_log)
+    except RuntimeError as e:  # no static equilibrium at a speed of the sweep
+        raise SystemExit(f"jaxsharp: {e}") from None
     u_div = static_divergence_speed(model)
+    deformed = {}
+    if alpha is not None:  # the tip's static displacement (m) at each speed
+        from .beam import reference_state
+
+        tip0 = np.asarray(reference_state(model.beam))[-1, :3]
+        deformed = {"static_tip_displacement_m": [
+            [float(x) for x in np.asarray(q)[-1, :3] - tip0] for q in res.equilibria]}
     return {"case": name, "n_elements": n_elements, "m_chordwise": m_chordwise,
+            "alpha_deg": alpha_deg, **deformed,
             "m_wake": res.m_wake, "n_states": res.n_states,
             "speeds_m_s": [float(v) for v in speeds],
             "flutter_speed_m_s": res.flutter_speed_m_s,
@@ -962,14 +976,16 @@ def flutter_result(name: str, *, u_min: float | None = None, u_max: float | None
 def cmd_flutter(args) -> int:
     res = flutter_result(args.case, u_min=args.u_min, u_max=args.u_max, u_step=args.u_step,
                          n_elements=args.n_elements, m_chordwise=args.m_chordwise,
-                         wake_chords=args.wake_chords)
+                         wake_chords=args.wake_chords, alpha_deg=args.alpha_deg)
 
     def table(r):
         def fmt(x, unit):
             return "none in the sweep" if x is None else f"{x:.3f} {unit}"
 
-        print(f"flutter of '{r['case']}' ({r['n_elements']} elements, M = {r['m_chordwise']}, "
-              f"speeds {r['speeds_m_s'][0]:g}..{r['speeds_m_s'][-1]:g} m/s)")
+        shape = ("undeformed" if r["alpha_deg"] is None else
+                 f"deformed at alpha = {r['alpha_deg']:g} deg")
+        print(f"flutter of '{r['case']}' ({shape}; {r['n_elements']} elements, M = "
+              f"{r['m_chordwise']}, speeds {r['speeds_m_s'][0]:g}..{r['speeds_m_s'][-1]:g} m/s)")
         print(f"  flutter speed      {fmt(r['flutter_speed_m_s'], 'm/s')}")
         print(f"  flutter frequency  {fmt(r['flutter_frequency_rad_s'], 'rad/s')}")
         if r["flutter_content"] is not None:
@@ -1885,6 +1901,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="chordwise panels (default 8)")
     f.add_argument("--wake-chords", type=positive_float("chords"), default=12.0,
                    help="frozen wake length (chords, default 12)")
+    f.add_argument("--alpha-deg", type=angle_deg(), default=None,
+                   help="flutter of the wing deformed by its static aeroelastic equilibrium at "
+                   f"this incidence (deg, {angle_help}), solved at each speed; default: the "
+                   "undeformed wing at zero incidence")
     f.add_argument("--json", action="store_true")
     s = command("simulate", cmd_simulate, _check_simulate,
                 help="nonlinear coupled time march: a clamped wing (gust or twist kick) or a "

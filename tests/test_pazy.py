@@ -349,3 +349,130 @@ def test_pazy_flutter_deformed():
         assert speed == pytest.approx(ref["um_nast_speed_m_s"], rel=0.05), alpha_deg
         assert speed == pytest.approx(ref["speed_m_s"], rel=0.10), alpha_deg
         assert freq_hz == pytest.approx(ref["frequency_hz"], rel=0.10), alpha_deg
+
+
+# ------------------------------------------------------------------------------------------------
+# the public sweep of the deformed wing: wing_flutter(..., alpha=...)
+# ------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_pazy_flutter_deformed_public_sweep():
+    """wing_flutter(alpha=5 deg) on the wing and mesh of test_pazy_flutter_deformed (15
+    elements, M = 4, 8-chord wake, U dt = one panel) over 40-43 m/s: each speed linearized about
+    its static_continuation equilibrium, the crossing checked at dt / 2 about the same
+    equilibria and refined by secant. The test above (its own loop, linear interpolation
+    between 41 and 42 m/s) measured 41.275 m/s, 31.16 Hz; the secant root lies above the chord
+    of the convex Re s(U) (a parabola through 40-42 m/s puts it at 41.30 m/s, +0.07 %):
+    tolerance 0.3 % in speed, 0.5 % in frequency. Measured: 41.302 m/s, 31.133 Hz, frequency
+    change at dt / 2 0.1 %, branch "flap 2 / edge 1": on the undeformed wing's modes the hump
+    mode of the wing bent by 30 % of its span is flap 56 %, torsion 20 %, edge 20 % (the bent
+    wing couples its torsion with the in-plane bending; flap largest and the three above 95 %
+    asserted). The static tip deflection grows with the speed, and UM/NAST's deformed
+    41.44 m/s is within 5 % (-0.3 %). 11.5 min on the loaded 2-core machine (-n0, -O0)."""
+    from jaxsharp.linear import wing_flutter
+
+    ref = {p["alpha_deg"]: p for p in REF["flutter"]["deformed_onset_experiment"]["points"]}[5.0]
+    res = wing_flutter(pazy_wing(), np.arange(40.0, 43.5, 1.0), wake_chords=8.0,
+                       alpha=np.deg2rad(5.0))
+    f_hz = res.flutter_frequency_rad_s / (2 * np.pi)
+    print("pazy deformed public", res.flutter_speed_m_s, f_hz, res.flutter_branch,
+          res.flutter_content["kinds"], res.flutter_frequency_change,
+          res.flutter_speed_fine_dt_m_s, res.left_out)
+    assert res.flutter_speed_m_s == pytest.approx(41.275, rel=3e-3)
+    assert f_hz == pytest.approx(31.16, rel=5e-3)
+    kinds = res.flutter_content["kinds"]
+    assert res.flutter_branch.startswith("flap 2") and max(kinds, key=kinds.get) == "flap"
+    assert kinds["flap"] + kinds["torsion"] + kinds["edge"] > 0.95
+    assert res.flutter_frequency_change < res.resolution_tol
+    assert res.flutter_speed_m_s == pytest.approx(ref["um_nast_speed_m_s"], rel=0.05)
+    assert res.alpha_rad == pytest.approx(np.deg2rad(5.0))
+    tip = res.equilibria[:, -1, 2]
+    assert res.equilibria.shape == (4, 16, 6) and np.all(np.diff(tip) > 0.0)
+    assert 40.0 < res.flutter_speed_m_s < 43.0
+    assert res.flutter_equilibrium[-1, 2] == pytest.approx(
+        np.interp(res.flutter_speed_m_s, res.speeds_m_s, tip), rel=2e-2)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(alpha=float("nan")), "alpha must be a finite real angle"),
+    (dict(alpha=np.array([0.1, 0.2])), "alpha must be a finite real angle"),
+    (dict(alpha=True), "alpha must be a finite real angle"),
+    (dict(alpha=2.0), "alpha must be a finite real angle"),
+    (dict(alpha="5"), "alpha must be a finite real angle"),
+    (dict(continuation=dict(max_attempts=3)), "continuation has no effect without alpha"),
+    (dict(alpha=0.05, continuation=dict(q0=None)), "continuation may not set"),
+    (dict(alpha=0.05, continuation=[("max_attempts", 3)]), "continuation must be a dict")])
+def test_wing_flutter_deformed_bad_input(kwargs, match):
+    """Refused before anything is solved or compiled."""
+    from jaxsharp.linear import wing_flutter
+
+    with pytest.raises(ValueError, match=match):
+        wing_flutter(pazy_wing(n_elements=2, m_chordwise=1), [10.0, 20.0], **kwargs)
+
+
+def test_wing_flutter_deformed_without_equilibrium():
+    """A speed of the sweep where the continuation does not reach the full load (forced: one
+    attempt of 3 Newton iterations for the whole load at 5 deg / 50 m/s, as in the
+    continuation's own failure test) raises, naming the speed and the load factor reached,
+    before any linearization (never a NaN sweep)."""
+    from jaxsharp.linear import wing_flutter
+
+    kw = dict(first_increment=1.0, max_increment=1.0, max_attempts=1, max_newton=3)
+    with pytest.raises(RuntimeError, match=r"no static aeroelastic equilibrium at U = 50 m/s, "
+                                           r"alpha = 5 deg: static_continuation reached the "
+                                           r"load factor 0 "):
+        wing_flutter(pazy_wing(n_elements=4, m_chordwise=2), [50.0, 60.0],
+                     alpha=np.deg2rad(5.0), continuation=kw)
+
+
+def test_pazy_flutter_cli_alpha(monkeypatch, capsys):
+    """`jaxsharp flutter pazy-wing --alpha-deg 5`: the incidence reaches wing_flutter in rad,
+    the JSON reports it with the static tip displacement at each speed; a speed without an
+    equilibrium exits with wing_flutter's message; an angle outside the CLI's range is refused.
+    (wing_flutter and the divergence solve are replaced: the analysis itself is the slow
+    public-sweep test's.)"""
+    import json as json_
+
+    import jaxsharp.coupled
+    import jaxsharp.linear
+    from jaxsharp import cli
+    from jaxsharp.beam import reference_state
+    from jaxsharp.linear import WingFlutter
+
+    seen = {}
+
+    def fake(model, speeds, **kw):
+        seen.update(kw)
+        q0 = np.asarray(reference_state(model.beam))
+        eq = np.stack([q0 + 1e-3 * u * np.eye(1, 6, 2) for u in speeds])  # tip z 1 mm per m/s
+        return WingFlutter(None, None, None, None, None, None, None, None, (),
+                           np.asarray(speeds), np.full((len(speeds), 1), -1.0 + 0j),
+                           np.ones(len(speeds)), 1, 2, 0.05, 0.5,
+                           alpha_rad=kw["alpha"], equilibria=eq)
+
+    monkeypatch.setattr(jaxsharp.linear, "wing_flutter", fake)
+    monkeypatch.setattr(jaxsharp.coupled, "static_divergence_speed", lambda m: float("inf"))
+    argv = ["flutter", "pazy-wing", "--n-elements", "2", "--m-chordwise", "1", "--u-min", "30",
+            "--u-max", "40", "--u-step", "10"]
+    assert cli.main(argv + ["--alpha-deg", "5", "--json"]) == 0
+    out = json_.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert seen["alpha"] == pytest.approx(np.deg2rad(5.0), rel=1e-15)
+    assert out["alpha_deg"] == 5.0
+    np.testing.assert_allclose(out["static_tip_displacement_m"], [[0, 0, 0.03], [0, 0, 0.04]],
+                               atol=1e-15)
+    assert cli.main(argv + ["--json"]) == 0  # undeformed: alpha None, no static displacement
+    out = json_.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert seen["alpha"] is None and out["alpha_deg"] is None
+    assert "static_tip_displacement_m" not in out
+
+    def no_equilibrium(model, speeds, **kw):
+        raise RuntimeError("wing_flutter: no static aeroelastic equilibrium at U = 40 m/s")
+
+    monkeypatch.setattr(jaxsharp.linear, "wing_flutter", no_equilibrium)
+    with pytest.raises(SystemExit, match="jaxsharp: wing_flutter: no static aeroelastic "
+                                         "equilibrium at U = 40 m/s"):
+        cli.main(argv + ["--alpha-deg", "5"])
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv + ["--alpha-deg", "25"])
+    assert exc.value.code == 2 and "--alpha-deg" in capsys.readouterr().err

@@ -1,8 +1,9 @@
 """Flutter and divergence of a clamped wing from a speed sweep, with every crossing verified.
 
 :func:`wing_flutter` linearizes the coupled UVLM + beam step of a clamped wing about its
-undeformed state at zero incidence (frozen wake, ``U dt`` = one chordwise panel) at every speed of
-a sweep, tracks every eigenvalue branch over speed and finds the crossings of ``Re s = 0``.
+undeformed state at zero incidence, or about its static aeroelastic equilibrium at an incidence
+``alpha`` (frozen wake, ``U dt`` = one chordwise panel), at every speed of a sweep, tracks
+every eigenvalue branch over speed and finds the crossings of ``Re s = 0``.
 
 A crossing is reported as flutter only if the discrete-time model resolves it. A mode that the
 time step resolves has a continuous-time frequency ``Im s``, ``s = log(z) / dt``, that does not
@@ -18,6 +19,17 @@ by secant iterations on ``Re s(V)``. No fixed fraction of the Nyquist frequency 
 damping converges more slowly in ``dt`` than the frequency (the UVLM's loads are second order
 in the panel size, the wake's shed rows first order in ``dt`` at the trailing edge), so the
 crossing at the finer ``dt`` is reported too: the time-step convergence of the flutter speed.
+
+With ``alpha`` set, the wing is linearized at each speed about its own static aeroelastic
+equilibrium at that incidence (:func:`jaxsharp.coupled.static_continuation`: the steady VLM
+with horseshoe wakes on the deformed lattice and the geometrically exact beam, with the model's
+gravity), i.e. the flutter of the deformed wing. Each speed's equilibrium starts from the one
+at the nearest lower speed already solved (load factor ``(U_prev / U)^2``; the first from the
+undeformed wing). The equilibrium has no time step and no wake length in it (steady loads), so
+the ``dt`` check linearizes about the very equilibria of the sweep at the two bracketing speeds
+(not solved again); each secant iteration solves one at its new speed. A speed without an
+equilibrium (the continuation does not reach the full load, e.g. beyond static divergence)
+raises a ``RuntimeError`` naming the speed.
 
 The fluttering branch is described by its structural content: the structural part of its
 eigenvector projected on the wing's natural modes in vacuo (unit modal mass, so the shares are
@@ -63,6 +75,9 @@ class WingFlutter:
     - ``speeds_m_s`` (k,), ``eigenvalues`` (k, m): the tracked sweep (NaN where a branch has no
       eigenvalue); ``dt_s`` (k,) the time step at each speed; ``check_dt_factor``,
       ``resolution_tol``: the convergence check.
+    - ``alpha_rad``: the incidence of the deformed wing (None: undeformed, zero incidence);
+      ``equilibria`` (k, n_nodes, 6): its static equilibrium at each sweep speed (None when
+      undeformed); ``flutter_equilibrium`` (n_nodes, 6): the one at the flutter speed.
     """
 
     flutter_speed_m_s: float | None
@@ -81,6 +96,9 @@ class WingFlutter:
     m_wake: int
     resolution_tol: float
     check_dt_factor: float
+    alpha_rad: float | None = None
+    equilibria: np.ndarray | None = None
+    flutter_equilibrium: np.ndarray | None = None
 
 
 def _linearize(model, speed, panel_chord, settings, q0):
@@ -92,24 +110,77 @@ def _linearize(model, speed, panel_chord, settings, q0):
 _linearize_jit = eqx.filter_jit(_linearize)
 
 
+def _linearize_deformed(model, speed, panel_chord, settings, q, alpha):
+    return linearize_clamped_wing(model, speed, settings, alpha=alpha, q=q,
+                                  panel_chord=panel_chord)
+
+
+# the deformed wing's twin (its equilibrium and incidence traced too): a separate program, so
+# the undeformed analysis is the same program as before
+_linearize_deformed_jit = eqx.filter_jit(_linearize_deformed)
+
+
+class _Equilibria:
+    """Static aeroelastic equilibria of the clamped wing at incidence ``alpha`` by speed
+    (cached), by :func:`~jaxsharp.coupled.static_continuation` (the model's gravity, as in the
+    coupled step): a new speed starts from the equilibrium at the nearest lower speed solved so
+    far (load factor ``(U_prev / U)^2``), or from the undeformed wing."""
+
+    def __init__(self, model, alpha, options):
+        self.model, self.alpha, self.options = model, float(alpha), dict(options)
+        self._q = {}
+
+    def __call__(self, speed):
+        from ..coupled import static_continuation
+
+        speed = float(speed)
+        if speed in self._q:
+            return self._q[speed]
+        lower = [v for v in self._q if v < speed]
+        f64 = lambda v: jnp.asarray(v, jnp.float64)  # noqa: E731
+        start = {}
+        if lower:
+            v = max(lower)
+            start = dict(q0=self._q[v], lam0=f64((v / speed) ** 2))
+        sol = static_continuation(self.model, f64(speed), f64(self.alpha), throw=False,
+                                  **start, **self.options)
+        q = np.asarray(sol.q)
+        if not bool(sol.converged) or not np.all(np.isfinite(q)):
+            raise RuntimeError(
+                f"wing_flutter: no static aeroelastic equilibrium at U = {speed:g} m/s, alpha = "
+                f"{np.degrees(self.alpha):g} deg: static_continuation reached the load factor "
+                f"{float(sol.load_factor):.4g} (residual max-norm at the full load "
+                f"{float(sol.residual_norm):.3e}) after {int(sol.n_increments)} increments "
+                f"({int(sol.n_rejected)} rejected). Beyond static divergence there is none: end "
+                "the sweep below it, or loosen the continuation (continuation=dict(...)).")
+        self._q[speed] = jnp.asarray(q)
+        return self._q[speed]
+
+
 class _Linearizer:
     """The jitted linearization of one wing (floats traced: every speed of a sweep and every
     time-step refinement runs the same program)."""
 
-    def __init__(self, model, m_wake, panel_chord):
+    def __init__(self, model, m_wake, panel_chord, equilibria=None):
         from ..beam import reference_state
         from ..coupled import CoupledSettings
         from ..uvlm import FrozenWake
 
         settings = CoupledSettings(free_flying=False, m_wake=m_wake, wake=FrozenWake())
-        q0 = reference_state(model.beam)
         self.model = model
         self.panel_chord = jnp.asarray(panel_chord, jnp.float64)
-        self._fn = lambda m, u, pc: _linearize_jit(m, u, pc, settings, q0)
+        if equilibria is None:
+            q0 = reference_state(model.beam)
+            self._fn = lambda m, u, pc: _linearize_jit(m, u, pc, settings, q0)
+        else:
+            alpha = jnp.asarray(equilibria.alpha, jnp.float64)
+            self._fn = lambda m, u, pc: _linearize_deformed_jit(
+                m, u, pc, settings, equilibria(u), alpha)
         self._cache = {}
 
     def refined(self, panel_chord):
-        """The same compiled program at another ``U dt`` (the wake keeps its rows)."""
+        """The same compiled program at another ``U dt`` (the wake keeps its rows; the same
+        equilibria)."""
         other = object.__new__(_Linearizer)
         other.model, other._fn, other._cache = self.model, self._fn, {}
         other.panel_chord = jnp.asarray(panel_chord, jnp.float64)
@@ -134,7 +205,8 @@ class _Linearizer:
 
 def _structural_content(model, ss, vector, n_modes):
     """Kinetic-energy shares of the structural part ``q`` of an eigenvector on the natural
-    modes in vacuo (``eta = Phi^T M q``, unit modal mass)."""
+    modes in vacuo of the undeformed wing (``eta = Phi^T M q``, unit modal mass; on a deformed
+    wing the perturbation about its equilibrium, on the undeformed wing's modes)."""
     from ..beam import mass_matrix, natural_modes, reference_state
 
     q0 = reference_state(model.beam)
@@ -202,7 +274,8 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
                  check_dt_factor: float = 0.5, n_content_modes: int = 10,
                  re_tol: float = 1e-6, im_tol: float = 1e-6, refine: bool = True,
                  max_checks: int = 12, check_wake_length: bool = False,
-                 neutral_tol: float = 1e-3,
+                 neutral_tol: float = 1e-3, alpha: float | None = None,
+                 continuation: dict | None = None,
                  log=None) -> WingFlutter:
     """Flutter and divergence of the clamped ``model`` over ``speeds`` (m/s, ascending).
 
@@ -221,6 +294,12 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
       wing: 1e-9 to 1e-5 for the undamped in-plane, axial and shear modes, 5e-2 for its
       flutter), left out without the time-step check.
     - ``refine``: secant iterations on ``Re s(V) = 0`` of the flutter branch.
+    - ``alpha`` (rad): flutter of the wing deformed by its static aeroelastic equilibrium at
+      this incidence, solved at every speed of the sweep and of the secant iterations by
+      :func:`~jaxsharp.coupled.static_continuation` (``continuation``: its keyword options,
+      e.g. ``max_attempts``) and reused by the ``dt`` check (module docstring); a speed
+      without an equilibrium raises a ``RuntimeError``. Default None: the undeformed wing at
+      zero incidence (no static solve).
     - ``log``: optional ``callable(str)`` for progress.
     """
     speeds = np.asarray(speeds, float)
@@ -233,11 +312,29 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
     if not 0.0 < check_dt_factor < 1.0:
         raise ValueError(f"wing_flutter: check_dt_factor must be in (0, 1); got "
                          f"{check_dt_factor}.")
+    equilibria = None
+    if alpha is not None:
+        a = np.asarray(alpha)
+        if (a.ndim != 0 or isinstance(alpha, bool) or not np.issubdtype(a.dtype, np.number)
+                or np.iscomplexobj(a) or not np.isfinite(a) or abs(float(a)) >= np.pi / 2):
+            raise ValueError("wing_flutter: alpha must be a finite real angle in (-pi/2, pi/2) "
+                             f"rad (None: the undeformed wing); got {alpha!r}.")
+        if continuation is not None and not isinstance(continuation, dict):
+            raise ValueError("wing_flutter: continuation must be a dict of static_continuation "
+                             f"options; got {continuation!r}.")
+        bad = set(continuation or {}) & {"q0", "lam0", "throw", "controls", "thrust"}
+        if bad:
+            raise ValueError(f"wing_flutter: continuation may not set {sorted(bad)} (the sweep "
+                             "chains the equilibria itself).")
+        equilibria = _Equilibria(model, float(a), continuation or {})
+    elif continuation is not None:
+        raise ValueError("wing_flutter: continuation has no effect without alpha (the "
+                         "undeformed wing has no static solve).")
     say = log if log is not None else (lambda _: None)
     m_chord = model.surfaces[0].offsets_a.shape[0] - 1
     panel = float(panel_length(model))
     m_wake = max(int(round(wake_chords * m_chord)), 2)
-    base = _Linearizer(model, m_wake, panel)
+    base = _Linearizer(model, m_wake, panel, equilibria)
     fine = None  # built on the first check
 
     rows, dts = [], []
@@ -279,8 +376,8 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
         n_checked += 1
         if fine is None:
             m_fine = int(round(m_wake / check_dt_factor)) if check_wake_length else m_wake
-            fine = (_Linearizer(model, m_fine, panel * check_dt_factor) if check_wake_length
-                    else base.refined(panel * check_dt_factor))
+            fine = (_Linearizer(model, m_fine, panel * check_dt_factor, equilibria)
+                    if check_wake_length else base.refined(panel * check_dt_factor))
             say(f"  checking crossings at dt x {check_dt_factor:g} ({m_fine} wake rows"
                 + ("; compiles once)" if check_wake_length else ")"))
         change, s_fine = 0.0, []
@@ -307,10 +404,14 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
         flutter = (vc, j, i, change, fine_speed)
         break
 
+    deformed = {}
+    if equilibria is not None:
+        deformed = dict(alpha_rad=equilibria.alpha,
+                        equilibria=np.stack([np.asarray(equilibria(u)) for u in speeds]))
     if flutter is None:
         return WingFlutter(None, None, None, None, None, None, None, divergence,
                            tuple(left_out), speeds, eig, np.asarray(dts), n_states, m_wake,
-                           resolution_tol, check_dt_factor)
+                           resolution_tol, check_dt_factor, **deformed)
 
     vc, j, i, change, fine_speed = flutter
     # secant refinement of Re s(V) = 0 on the tracked branch (same compiled program)
@@ -333,8 +434,10 @@ def wing_flutter(model, speeds, *, wake_chords: float = 12.0, resolution_tol: fl
     _, vec_c, _ = left_right_vectors(np.asarray(ss.A), np.asarray(ss.E),
                                      np.exp(s_c * float(ss.dt)))
     content, name = _structural_content(model, ss, vec_c, n_content_modes)
+    if equilibria is not None:
+        deformed["flutter_equilibrium"] = np.asarray(equilibria(vc))
     return WingFlutter(float(vc), float(abs(s_c.imag)), complex(s_c), content, name,
                        float(change), None if fine_speed is None else float(fine_speed),
                        divergence, tuple(left_out), speeds, eig, np.asarray(dts), n_states,
-                       m_wake, resolution_tol, check_dt_factor)
+                       m_wake, resolution_tol, check_dt_factor, **deformed)
 
