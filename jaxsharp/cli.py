@@ -2042,12 +2042,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+# commands whose programs run once each and briefly, so that compiling them is nearly all of
+# their cost: XLA's backend level 0 (jaxsharp._xla.prefer_cheap_compile). Empty cache, CPU s
+# (README): `trim hale` 44 -> 23, the demo 302 -> 182-191, the same printed results
+CHEAP_COMPILE_COMMANDS = ("demo", "trim", "modes", "aero")
+
+
 def main(argv=None) -> int:
     """Parse and check the command line (a bad one exits with code 2 and one line on stderr
-    before anything is built or compiled), then run the command. ``jaxsharp demo`` compiles
-    at XLA's cheapest level but for its time march (:func:`jaxsharp._xla.prefer_cheap_compile`;
-    in a fresh process only: the CPU client does not exist yet)."""
-    if (sys.argv[1:] if argv is None else list(argv))[:1] == ["demo"]:
+    before anything is built or compiled), then run the command. The commands of
+    :data:`CHEAP_COMPILE_COMMANDS` compile at XLA's cheapest level but for time marches
+    (:func:`jaxsharp._xla.prefer_cheap_compile`; in a fresh process only: the CPU client does
+    not exist yet)."""
+    if (sys.argv[1:] if argv is None else list(argv))[:1] in [[c] for c in
+                                                               CHEAP_COMPILE_COMMANDS]:
         from ._xla import prefer_cheap_compile
 
         prefer_cheap_compile()
