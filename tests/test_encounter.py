@@ -209,7 +209,8 @@ def test_symmetric_and_lateral_gusts(aircraft):
 
 def test_balanced_truncation(aircraft):
     # the ROM's gust response within 1 % of the full model's peak on every main sensor
-    # (measured 1e-4..2e-3), with the unstable and neutral part kept exactly
+    # (measured 1.4e-6..2.2e-5, 282 of 408 states, 96 kept exactly), with the unstable,
+    # neutral and near-Nyquist part kept exactly
     _, _, g = aircraft
     rom = en.balanced_truncation(g)
     field = en.one_minus_cosine(g, INTENSITY, 46.0)
@@ -223,6 +224,34 @@ def test_balanced_truncation(aircraft):
         err = float(jnp.abs(full[s] - red[s]).max() / en.peak(full, s))
         print(f"  {s}: {err:.2e} of the peak")
         assert err < 1e-2, s
+
+
+def test_stein_schur_against_scipy():
+    # the ROM's Gramian solver (bilinear map + trsyl on the real Schur form) against scipy's
+    # solve_discrete_lyapunov on a random stable, non-normal system with complex pairs and a
+    # nilpotent (wake-like shift) block, of 96 states so that the recursive blocks (64) split:
+    # equal to 1e-9 of the largest entry (both backward stable, a well-conditioned operator)
+    import scipy.linalg as sl
+
+    from jaxsharp.encounter._rom import _SteinSchur
+
+    rng = np.random.default_rng(3)
+    n = 96
+    a = rng.standard_normal((n, n))
+    a[8:, 8:] *= 0.9 / np.max(np.abs(np.linalg.eigvals(a[8:, 8:])))
+    a[:8, :8] = np.diag(np.ones(7), 1)  # a shift block: eigenvalue 0, Jordan block of 8
+    a[:8, 8:] = 0.0  # block triangular: the spectrum is that of the two blocks
+    t, z = sl.schur(a, output="real")
+    assert np.count_nonzero(np.diag(t, -1)) >= 2  # complex pairs present
+    b, c = rng.standard_normal((n, 3)), rng.standard_normal((2, n))
+    s = _SteinSchur(t)
+    p = s.controllability(z.T @ b)
+    q = s.observability(c @ z)
+    p_ref = sl.solve_discrete_lyapunov(t, z.T @ b @ b.T @ z)
+    q_ref = sl.solve_discrete_lyapunov(t.T, z.T @ c.T @ c @ z)
+    assert np.abs(p - p_ref).max() < 1e-9 * np.abs(p_ref).max()
+    assert np.abs(q - q_ref).max() < 1e-9 * np.abs(q_ref).max()
+    assert np.abs(t @ p @ t.T - p + z.T @ b @ b.T @ z).max() < 1e-11 * np.abs(p).max()
 
 
 def test_linear_against_nonlinear_march(aircraft):
