@@ -31,12 +31,13 @@ options on a top-level jit only: a march called inside another jit (or grad, vma
 program without them (``coupled._system._run_march``). Unset, these programs compile exactly as
 every other one (same compile options, same persistent-cache keys).
 
-``jaxsharp demo`` runs each of its programs once or a few times, so compilation is nearly all
-of its first run: :func:`prefer_cheap_compile` gives its process the test suite's settings,
+``jaxsharp demo`` (and ``trim``, ``modes``, ``aero``: ``cli.CHEAP_COMPILE_COMMANDS``) runs each
+of its programs once or a few times, so compilation is nearly all of its first run:
+:func:`prefer_cheap_compile` gives its process the test suite's settings,
 XLA's backend level 0 with LLVM's expensive passes off for every program (:data:`CHEAP_FLAGS`
 added to ``XLA_FLAGS``) and level 3 for the time marches (``JAXSHARP_MARCH_XLA_OPT=3``).
-Measured on the demo with an empty cache (the shared 2-core machine, load 5-6, README): 296
--> 192 CPU s; the linearization's matrices agree with level 3's to 2e-15. An
+Measured on the demo with an empty cache (the shared 2-core machine, load 4-7, README): 302
+-> 182-191 CPU s; the linearization's matrices agree with level 3's to 2.2e-15. An
 ``XLA_FLAGS`` that already sets an optimisation level, ``JAXSHARP_XLA_FLAGS=0``, or a
 ``JAXSHARP_MARCH_XLA_OPT`` of the user's own are kept. Importing jaxsharp creates no JAX array,
 so the CPU client does not exist yet when the command line is read.
