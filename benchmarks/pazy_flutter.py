@@ -65,28 +65,18 @@ def main(argv=None):
 
     jax.config.update("jax_enable_x64", True)
     from jaxsharp.cases import pazy_wing
-    from jaxsharp.coupled import CoupledSettings, panel_length, static_continuation
+    from jaxsharp.coupled import CoupledSettings, panel_length
     from jaxsharp.linear import eigen, linearize_clamped_wing
+    from jaxsharp.linear._wing_flutter import _Equilibria
     from jaxsharp.uvlm import FrozenWake
 
     f64 = lambda v: jnp.asarray(v, jnp.float64)  # noqa: E731
     model = pazy_wing()
     alpha = f64(np.deg2rad(args.alpha_deg))
     panel = float(panel_length(model))
-    q_cache: dict[float, object] = {}
-
-    def equilibrium(u):
-        """static_continuation at u from the nearest lower speed solved (or the wing at rest)."""
-        if u in q_cache:
-            return q_cache[u]
-        lower = [v for v in q_cache if v < u]
-        kw = {}
-        if lower:
-            v = max(lower)
-            kw = dict(q0=q_cache[v], lam0=(v / u) ** 2)
-        sol = static_continuation(model, f64(u), alpha, **kw)
-        q_cache[u] = sol.q
-        return sol.q
+    m_chord = model.surfaces[0].offsets_a.shape[0] - 1
+    # wing_flutter's own chain of equilibria: each speed from the nearest lower one solved
+    equilibrium = _Equilibria(model, float(alpha), {})
 
     lin_fns = {}
 
@@ -126,7 +116,7 @@ def main(argv=None):
         w = -sa.real / (sb.real - sa.real)
         vc, sc = va + w * (vb - va), sa + w * (sb - sa)
         out["variants"][key] = {"label": label, "panel_chords_per_step": h, "wake_rows": rows,
-                                "wake_chords": rows * h / 4.0, "speed_m_s": vc,
+                                "wake_chords": rows * h / m_chord, "speed_m_s": vc,
                                 "secant_iterations": len(pts) - 2,
                                 "frequency_hz": sc.imag / (2 * np.pi), "re_s_at_root": sc.real,
                                 "points": [(v, s.real, s.imag) for v, s in pts],

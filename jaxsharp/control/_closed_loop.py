@@ -26,7 +26,7 @@ from jaxtyping import Array, Float
 
 from ..linear import DescriptorStateSpace, make_layout
 from ..linear import eigen as _eigen
-from ._pid import PID, _concrete, _fill
+from ._pid import PID, _concrete, _fill, _scaled_gains
 
 __all__ = ["pid_state_space", "close_loop", "critical_gain", "simulate_closed_loop",
            "ClosedLoopResponse"]
@@ -228,8 +228,7 @@ def critical_gain(plant: DescriptorStateSpace, pid: PID, sensors: Sequence[str],
     lag = _lag(actuator_lag, pid.n_actuators)
 
     def matrices(scale):
-        p = eqx.tree_at(lambda q: (q.Kp, q.Ki, q.Kd), pid,
-                        (scale * pid.Kp, scale * pid.Ki, scale * pid.Kd))
+        p = _scaled_gains(pid, scale)
         E, A, *_ = _closed(plant, _controller(p, plant.dt, structure, lag), s, a, w)
         return np.asarray(E), np.asarray(A)
 

@@ -28,7 +28,7 @@ from jaxtyping import Array, Float
 from ..encounter import GustResponse, LinearGustModel
 from ..encounter import gust_inputs_at as _gust_at
 from ._closed_loop import _pid_matrices, _structure
-from ._pid import PID, _concrete
+from ._pid import PID, _concrete, _scaled_gains
 
 __all__ = ["closed_loop_encounter", "closed_loop_sweep", "ClosedLoopPeaks",
            "closed_loop_matrix", "closed_loop_stability", "critical_loop_gain", "LoopStability"]
@@ -227,12 +227,6 @@ def _stability(g, pid, sensors, actuators, tol, z_ol) -> LoopStability:
     n_ol = int(np.sum(np.abs(z_ol) > 1.0 + tol))
     return LoopStability(float(np.max(np.abs(z_cl))), _real_s(z_cl, dt),
                          float(np.max(np.abs(z_ol))), _real_s(z_ol, dt), max(n_cl - n_ol, 0))
-
-
-def _scaled_gains(pid: PID, k) -> PID:
-    """``pid`` with ``Kp, Ki, Kd`` all multiplied by ``k`` (a simultaneous gain margin's law);
-    its filters, limits and lags kept."""
-    return eqx.tree_at(lambda q: (q.Kp, q.Ki, q.Kd), pid, (k * pid.Kp, k * pid.Ki, k * pid.Kd))
 
 
 def critical_loop_gain(g: LinearGustModel, pid: PID, sensors: Sequence[str],

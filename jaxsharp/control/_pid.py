@@ -227,6 +227,12 @@ class PID(eqx.Module):
 # ------------------------------------------------------------------------------------------------
 
 
+def _scaled_gains(pid: PID, k) -> PID:
+    """``pid`` with ``Kp, Ki, Kd`` all multiplied by ``k`` (a simultaneous gain margin's law);
+    its filters, limits and lags kept. Traceable in ``k`` and the gains."""
+    return eqx.tree_at(lambda q: (q.Kp, q.Ki, q.Kd), pid, (k * pid.Kp, k * pid.Ki, k * pid.Kd))
+
+
 def _sensor_spec(spec) -> tuple[str, tuple[int, ...]]:
     if isinstance(spec, str):
         return spec, ()

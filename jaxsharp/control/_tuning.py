@@ -56,11 +56,10 @@ from ._gla import (
     _matrix,
     _names,
     _rates,
-    _scaled_gains,
     closed_loop_stability,
     closed_loop_sweep,
 )
-from ._pid import PID, _concrete
+from ._pid import PID, _concrete, _scaled_gains
 
 __all__ = ["GLALoss", "gla_loss", "tune_gla", "TuningResult", "ks"]
 
@@ -134,9 +133,8 @@ class GLALoss(eqx.Module):
         limits = _relu2(u_ks - 1.0) + _relu2(r_ks - 1.0)
         stability, radii = 0.0, []
         for factor in (1.0, self.gain_margin):  # the loop and the loop with the gains x margin
-            scaled = eqx.tree_at(lambda p: (p.Kp, p.Ki, p.Kd), pid,
-                                 (factor * pid.Kp, factor * pid.Ki, factor * pid.Kd))
-            z = jnp.linalg.eigvals(_matrix(g, scaled, s, a, self.structure))
+            z = jnp.linalg.eigvals(_matrix(g, _scaled_gains(pid, factor), s, a,
+                                           self.structure))
             mag2 = jnp.real(z) ** 2 + jnp.imag(z) ** 2  # |z|^2: smooth at z = 0
             excess = jnp.maximum(mag2 - self.stability_radius ** 2, 0.0)
             stability = stability + jnp.sum(excess if self.stability_power == 1
